@@ -1,0 +1,1 @@
+//! Fanuc R-J3iB: simple_message over TCP and RS-232 (issue 4).

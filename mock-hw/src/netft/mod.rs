@@ -1,0 +1,1 @@
+//! The ATI Net F/T box emulator (issue 3).

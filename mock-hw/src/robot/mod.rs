@@ -1,0 +1,1 @@
+//! The Fanuc R-J3iB robot emulator (issue 4).

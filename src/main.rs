@@ -1,0 +1,5 @@
+//! The `palpate` command-line tool.
+fn main() {
+    eprintln!("palpate: the CLI arrives with issue 6");
+    std::process::exit(2);
+}
