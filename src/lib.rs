@@ -1,3 +1,13 @@
-//! # palpate — the glue between controller and adapters
+//! # palpate — the glue between the controller and the adapters
 //!
-//! Skeleton: the world, runner and CLI grow here in issues 5 and 6.
+//! This package joins the three crates: the pure `controller`, the `adapters` (codecs, link state
+//! machines, transports) and the `mock-hw` device models. It holds the glue that turns controller
+//! outputs into adapter requests and adapter events into controller inputs (written once), the seeded
+//! virtual-time **world** that runs all of them in one thread, the real-time tokio **runner**, and the
+//! CLI.
+//!
+//! The world never opens a socket, never reads the clock and draws every random choice from one
+//! printed seed; the runner differs from it only in IO and clock.
+
+pub mod stats;
+pub mod world;

@@ -1,0 +1,3 @@
+//! Statistics for the palpation experiment.
+
+pub mod ranksum;
