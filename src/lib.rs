@@ -9,5 +9,6 @@
 //! The world never opens a socket, never reads the clock and draws every random choice from one
 //! printed seed; the runner differs from it only in IO and clock.
 
+pub mod figures;
 pub mod stats;
 pub mod world;
