@@ -10,5 +10,6 @@
 //! printed seed; the runner differs from it only in IO and clock.
 
 pub mod figures;
+pub mod frames;
 pub mod stats;
 pub mod world;
