@@ -11,5 +11,6 @@
 
 pub mod figures;
 pub mod frames;
+pub mod safety;
 pub mod stats;
 pub mod world;
