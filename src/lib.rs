@@ -11,6 +11,7 @@
 
 pub mod figures;
 pub mod frames;
+pub mod recording;
 pub mod safety;
 pub mod stats;
 pub mod world;

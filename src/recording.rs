@@ -1,0 +1,622 @@
+//! Recordings: an MCAP file that Foxglove opens, a CSV of the per-iteration table, and an optional
+//! live view over Foxglove's WebSocket protocol.
+//!
+//! Every channel has its own schema (protobuf, derived by the Foxglove SDK). The probe pose goes out
+//! as the well-known `foxglove.FrameTransform` (user frame → `probe`) and `foxglove.PoseInFrame`, so
+//! the 3D panel shows it. Raw link bytes have their own channels (`/raw/fanuc/…`, `/raw/netft/…`) so
+//! that a recording can be replayed into the controller.
+//!
+//! Both files are written incrementally: the MCAP writer is flushed at every iteration record and the
+//! CSV at every row, so a run killed mid-way leaves a readable file up to that point. Log times are the
+//! run's clock (virtual or real) added to a fixed epoch, so a seeded virtual run gives the same file.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use foxglove::messages::{
+    FrameTransform, PoseInFrame, Quaternion, Timestamp as FgTimestamp, Vector3,
+};
+use foxglove::{Channel, Context, McapCompression, McapWriteOptions, McapWriterHandle};
+use serde::Serialize;
+
+/// Topic names, stable: tools and the replay command depend on them.
+pub mod topics {
+    /// Force samples.
+    pub const FORCE: &str = "/netft/force";
+    /// Robot Cartesian state.
+    pub const ROBOT_STATE: &str = "/robot/state";
+    /// Commands sent to the robot.
+    pub const COMMAND: &str = "/controller/command";
+    /// Controller events (JSON payload).
+    pub const EVENT: &str = "/controller/event";
+    /// The per-iteration table.
+    pub const ITERATION: &str = "/controller/iteration";
+    /// Diagnostics (JSON payload).
+    pub const DIAGNOSTICS: &str = "/diagnostics";
+    /// The probe pose as a transform, for the 3D panel.
+    pub const TF: &str = "/tf";
+    /// The probe pose.
+    pub const PROBE_POSE: &str = "/probe/pose";
+    /// Raw bytes on the links.
+    pub const RAW: &str = "/raw";
+}
+
+/// A force sample: the wrench as the sensor measured it, and the normal force the controller saw.
+#[derive(Debug, Clone, PartialEq, Serialize, foxglove::Encode)]
+pub struct ForceRecord {
+    /// Force in the sensor frame, newtons.
+    pub fx_n: f64,
+    /// Force in the sensor frame, newtons.
+    pub fy_n: f64,
+    /// Force in the sensor frame, newtons.
+    pub fz_n: f64,
+    /// Torque in the sensor frame, newton-metres.
+    pub tx_nm: f64,
+    /// Torque in the sensor frame, newton-metres.
+    pub ty_nm: f64,
+    /// Torque in the sensor frame, newton-metres.
+    pub tz_nm: f64,
+    /// Compressive normal force in the surface frame, newtons.
+    pub normal_force_n: f64,
+    /// RDT sequence number.
+    pub rdt_sequence: u32,
+    /// Internal sample counter of the box.
+    pub ft_sequence: u32,
+    /// Status word.
+    pub status: u32,
+}
+
+/// The robot's reported Cartesian state.
+#[derive(Debug, Clone, PartialEq, Serialize, foxglove::Encode)]
+pub struct RobotStateRecord {
+    /// Position, millimetres (user frame).
+    pub x_mm: f64,
+    /// Position, millimetres.
+    pub y_mm: f64,
+    /// Position, millimetres.
+    pub z_mm: f64,
+    /// Orientation W, degrees.
+    pub w_deg: f64,
+    /// Orientation P, degrees.
+    pub p_deg: f64,
+    /// Orientation R, degrees.
+    pub r_deg: f64,
+    /// Whether the robot reports motion in progress.
+    pub in_motion: bool,
+}
+
+/// A command sent to the robot.
+#[derive(Debug, Clone, PartialEq, Serialize, foxglove::Encode)]
+pub struct CommandRecord {
+    /// Controller sequence number.
+    pub seq: u32,
+    /// What the move is for (approach, seed, step, retract, stop…).
+    pub kind: String,
+    /// Target, millimetres (user frame).
+    pub x_mm: f64,
+    /// Target, millimetres.
+    pub y_mm: f64,
+    /// Target, millimetres.
+    pub z_mm: f64,
+    /// Speed, millimetres per second.
+    pub speed_mm_s: f64,
+}
+
+/// A controller event, or any structured note, as JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, foxglove::Encode)]
+pub struct JsonRecord {
+    /// Event kind.
+    pub kind: String,
+    /// The event as JSON.
+    pub json: String,
+}
+
+/// One row of the per-iteration table (also the CSV row).
+#[derive(Debug, Clone, PartialEq, Serialize, foxglove::Encode)]
+pub struct IterationRow {
+    /// Iteration number, from 0.
+    pub iteration: u32,
+    /// Time since the start of the run, seconds.
+    pub t_s: f64,
+    /// Depth below the contact point, millimetres.
+    pub depth_mm: f64,
+    /// Lateral offset, millimetres.
+    pub lateral_mm: f64,
+    /// Measured normal force, newtons.
+    pub force_n: f64,
+    /// AR-predicted target force, newtons.
+    pub predicted_force_n: f64,
+    /// Stiffness, kPa (NaN where none was computed: below the minimum contact depth).
+    pub stiffness_kpa: f64,
+    /// Normal steps taken in this iteration.
+    pub steps: u32,
+    /// Whether the force came within tolerance of the target.
+    pub reached_tolerance: bool,
+}
+
+/// Raw bytes seen on a link.
+#[derive(Debug, Clone, PartialEq, foxglove::Encode)]
+pub struct RawBytesRecord {
+    /// The bytes, as they crossed the link.
+    pub bytes: Vec<u8>,
+}
+
+/// Which link and direction raw bytes belong to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RawLink {
+    /// PC → robot, motion port.
+    FanucToRobot,
+    /// Robot → PC (replies and state).
+    FanucFromRobot,
+    /// PC → Net F/T box.
+    NetftToBox,
+    /// Net F/T box → PC.
+    NetftFromBox,
+}
+
+impl RawLink {
+    /// Its topic.
+    pub fn topic(self) -> &'static str {
+        match self {
+            Self::FanucToRobot => "/raw/fanuc/tx",
+            Self::FanucFromRobot => "/raw/fanuc/rx",
+            Self::NetftToBox => "/raw/netft/tx",
+            Self::NetftFromBox => "/raw/netft/rx",
+        }
+    }
+}
+
+/// Why a recording could not be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordingError {
+    /// The output directory or a file could not be created or written.
+    #[error("recording: {path}: {source}")]
+    Io {
+        /// The path involved.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The Foxglove SDK refused.
+    #[error("recording: {path}: {message}")]
+    Foxglove {
+        /// The path or address involved.
+        path: PathBuf,
+        /// The SDK's message.
+        message: String,
+    },
+    /// The CSV writer failed.
+    #[error("recording: {path}: {message}")]
+    Csv {
+        /// The CSV file.
+        path: PathBuf,
+        /// The cause.
+        message: String,
+    },
+}
+
+/// Options of a recording.
+#[derive(Debug, Clone)]
+pub struct RecorderOptions {
+    /// Unix time (ns) that the run's clock zero maps to.
+    pub epoch_unix_ns: u64,
+    /// Serve a live view on this loopback address (Foxglove WebSocket protocol), if set.
+    pub live: Option<std::net::SocketAddr>,
+    /// Record raw link bytes (needed for replay; larger files).
+    pub raw_bytes: bool,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        // 2026-01-01T00:00:00Z: a fixed epoch, so virtual-time recordings are reproducible.
+        Self {
+            epoch_unix_ns: 1_767_225_600_000_000_000,
+            live: None,
+            raw_bytes: true,
+        }
+    }
+}
+
+/// The files a finished recording left.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordingFiles {
+    /// The MCAP file.
+    pub mcap: PathBuf,
+    /// The per-iteration CSV.
+    pub csv: PathBuf,
+}
+
+/// A recording in progress.
+pub struct Recorder {
+    context: Arc<Context>,
+    mcap: Option<McapWriterHandle<BufWriter<File>>>,
+    live: Option<foxglove::WebSocketServerHandle>,
+    csv: csv::Writer<File>,
+    files: RecordingFiles,
+    options: RecorderOptions,
+    force: Channel<ForceRecord>,
+    robot_state: Channel<RobotStateRecord>,
+    command: Channel<CommandRecord>,
+    event: Channel<JsonRecord>,
+    iteration: Channel<IterationRow>,
+    diagnostics: Channel<JsonRecord>,
+    tf: Channel<FrameTransform>,
+    pose: Channel<PoseInFrame>,
+    raw: [Channel<RawBytesRecord>; 4],
+    messages: u64,
+}
+
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("files", &self.files)
+            .field("messages", &self.messages)
+            .finish()
+    }
+}
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> RecordingError + '_ {
+    move |source| RecordingError::Io {
+        path: path.to_owned(),
+        source,
+    }
+}
+
+impl Recorder {
+    /// Creates `DIR/NAME.mcap` and `DIR/NAME.csv` (replacing older files of that name) and starts
+    /// the live view if asked.
+    pub fn create(
+        dir: &Path,
+        name: &str,
+        options: RecorderOptions,
+    ) -> Result<Self, RecordingError> {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let files = RecordingFiles {
+            mcap: dir.join(format!("{name}.mcap")),
+            csv: dir.join(format!("{name}.csv")),
+        };
+        for path in [&files.mcap, &files.csv] {
+            match std::fs::remove_file(path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(io_err(path)(e)),
+            }
+        }
+        let context = Context::new();
+        let write_options = McapWriteOptions::new()
+            .compression(Some(McapCompression::Lz4))
+            .chunk_size(Some(256 * 1024));
+        let mcap = context
+            .mcap_writer_with_options(write_options)
+            .create_new_buffered_file(&files.mcap)
+            .map_err(|e| RecordingError::Foxglove {
+                path: files.mcap.clone(),
+                message: e.to_string(),
+            })?;
+        let live = match options.live {
+            None => None,
+            Some(addr) => Some(
+                context
+                    .websocket_server()
+                    .name("palpate")
+                    .bind(addr.ip().to_string(), addr.port())
+                    .start_blocking()
+                    .map_err(|e| RecordingError::Foxglove {
+                        path: PathBuf::from(addr.to_string()),
+                        message: e.to_string(),
+                    })?,
+            ),
+        };
+        let csv = csv::Writer::from_writer(File::create(&files.csv).map_err(io_err(&files.csv))?);
+        let raw = [
+            RawLink::FanucToRobot,
+            RawLink::FanucFromRobot,
+            RawLink::NetftToBox,
+            RawLink::NetftFromBox,
+        ]
+        .map(|link| context.channel_builder(link.topic()).build());
+        Ok(Self {
+            force: context.channel_builder(topics::FORCE).build(),
+            robot_state: context.channel_builder(topics::ROBOT_STATE).build(),
+            command: context.channel_builder(topics::COMMAND).build(),
+            event: context.channel_builder(topics::EVENT).build(),
+            iteration: context.channel_builder(topics::ITERATION).build(),
+            diagnostics: context.channel_builder(topics::DIAGNOSTICS).build(),
+            tf: context.channel_builder(topics::TF).build(),
+            pose: context.channel_builder(topics::PROBE_POSE).build(),
+            raw,
+            context,
+            mcap: Some(mcap),
+            live,
+            csv,
+            files,
+            options,
+            messages: 0,
+        })
+    }
+
+    /// The files being written.
+    pub fn files(&self) -> &RecordingFiles {
+        &self.files
+    }
+
+    /// The live view's port, if one is served.
+    pub fn live_port(&self) -> Option<u16> {
+        self.live
+            .as_ref()
+            .map(foxglove::WebSocketServerHandle::port)
+    }
+
+    /// Messages logged so far.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    fn stamp(&mut self, t: Duration) -> u64 {
+        self.messages += 1;
+        self.options
+            .epoch_unix_ns
+            .saturating_add(u64::try_from(t.as_nanos()).unwrap_or(u64::MAX))
+    }
+
+    fn fg_time(unix_ns: u64) -> FgTimestamp {
+        FgTimestamp::new(
+            (unix_ns / 1_000_000_000) as u32,
+            (unix_ns % 1_000_000_000) as u32,
+        )
+    }
+
+    /// Logs a force sample.
+    pub fn force(&mut self, t: Duration, record: &ForceRecord) {
+        let at = self.stamp(t);
+        self.force.log_with_time(record, at);
+    }
+
+    /// Logs a robot state, and the probe pose for the 3D panel.
+    pub fn robot_state(&mut self, t: Duration, record: &RobotStateRecord) {
+        let at = self.stamp(t);
+        self.robot_state.log_with_time(record, at);
+        let rotation = crate::frames::Wpr {
+            w_deg: record.w_deg,
+            p_deg: record.p_deg,
+            r_deg: record.r_deg,
+        }
+        .rotation();
+        let q = nalgebra::UnitQuaternion::from_rotation_matrix(&rotation);
+        let orientation = Quaternion {
+            x: q.i,
+            y: q.j,
+            z: q.k,
+            w: q.w,
+        };
+        let translation = Vector3 {
+            x: record.x_mm / 1000.0,
+            y: record.y_mm / 1000.0,
+            z: record.z_mm / 1000.0,
+        };
+        let transform = FrameTransform {
+            timestamp: Some(Self::fg_time(at)),
+            parent_frame_id: "user".into(),
+            child_frame_id: "probe".into(),
+            translation: Some(translation),
+            rotation: Some(orientation),
+        };
+        self.tf.log_with_time(&transform, at);
+        let pose = PoseInFrame {
+            timestamp: Some(Self::fg_time(at)),
+            frame_id: "user".into(),
+            pose: Some(foxglove::messages::Pose {
+                position: Some(translation),
+                orientation: Some(orientation),
+            }),
+        };
+        self.pose.log_with_time(&pose, at);
+    }
+
+    /// Logs a robot command.
+    pub fn command(&mut self, t: Duration, record: &CommandRecord) {
+        let at = self.stamp(t);
+        self.command.log_with_time(record, at);
+    }
+
+    /// Logs a controller event (any serialisable value) under `kind`.
+    pub fn event<T: Serialize>(&mut self, t: Duration, kind: &str, event: &T) {
+        let at = self.stamp(t);
+        let json = serde_json::to_string(event)
+            .unwrap_or_else(|e| format!("{{\"unserialisable\":\"{e}\"}}"));
+        self.event.log_with_time(
+            &JsonRecord {
+                kind: kind.to_owned(),
+                json,
+            },
+            at,
+        );
+    }
+
+    /// Logs diagnostics (any serialisable value) under `kind`.
+    pub fn diagnostics<T: Serialize>(&mut self, t: Duration, kind: &str, value: &T) {
+        let at = self.stamp(t);
+        let json = serde_json::to_string(value)
+            .unwrap_or_else(|e| format!("{{\"unserialisable\":\"{e}\"}}"));
+        self.diagnostics.log_with_time(
+            &JsonRecord {
+                kind: kind.to_owned(),
+                json,
+            },
+            at,
+        );
+    }
+
+    /// Logs raw link bytes (if enabled).
+    pub fn raw(&mut self, t: Duration, link: RawLink, bytes: &[u8]) {
+        if !self.options.raw_bytes {
+            return;
+        }
+        let at = self.stamp(t);
+        let index = match link {
+            RawLink::FanucToRobot => 0,
+            RawLink::FanucFromRobot => 1,
+            RawLink::NetftToBox => 2,
+            RawLink::NetftFromBox => 3,
+        };
+        self.raw[index].log_with_time(
+            &RawBytesRecord {
+                bytes: bytes.to_vec(),
+            },
+            at,
+        );
+    }
+
+    /// Logs an iteration row to the MCAP file and the CSV, and flushes both.
+    pub fn iteration(&mut self, t: Duration, row: &IterationRow) -> Result<(), RecordingError> {
+        let at = self.stamp(t);
+        self.iteration.log_with_time(row, at);
+        self.csv.serialize(row).map_err(|e| RecordingError::Csv {
+            path: self.files.csv.clone(),
+            message: e.to_string(),
+        })?;
+        self.flush()
+    }
+
+    /// Flushes both files to the operating system.
+    pub fn flush(&mut self) -> Result<(), RecordingError> {
+        self.csv.flush().map_err(io_err(&self.files.csv))?;
+        if let Some(mcap) = &self.mcap {
+            mcap.flush().map_err(|e| RecordingError::Foxglove {
+                path: self.files.mcap.clone(),
+                message: e.to_string(),
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Closes the files properly (MCAP summary and footer written) and stops the live view.
+    pub fn finish(mut self) -> Result<RecordingFiles, RecordingError> {
+        self.csv.flush().map_err(io_err(&self.files.csv))?;
+        if let Some(mcap) = self.mcap.take() {
+            mcap.close().map_err(|e| RecordingError::Foxglove {
+                path: self.files.mcap.clone(),
+                message: e.to_string(),
+            })?;
+        }
+        if let Some(live) = self.live.take() {
+            drop(live.stop());
+        }
+        let _ = &self.context;
+        Ok(self.files.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("palpate-recording-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    #[test]
+    fn a_recording_reads_back_with_every_channel_and_schema() {
+        let dir = temp_dir("readback");
+        let mut rec = Recorder::create(&dir, "run", RecorderOptions::default()).unwrap();
+        for i in 0..10_u32 {
+            let t = Duration::from_millis(u64::from(i) * 120);
+            rec.force(
+                t,
+                &ForceRecord {
+                    fx_n: 0.0,
+                    fy_n: 0.0,
+                    fz_n: -f64::from(i) * 0.1,
+                    tx_nm: 0.0,
+                    ty_nm: 0.0,
+                    tz_nm: 0.0,
+                    normal_force_n: f64::from(i) * 0.1,
+                    rdt_sequence: i + 1,
+                    ft_sequence: i * 7,
+                    status: 0,
+                },
+            );
+            rec.robot_state(
+                t,
+                &RobotStateRecord {
+                    x_mm: 0.0,
+                    y_mm: 0.0,
+                    z_mm: -f64::from(i) * 0.25,
+                    w_deg: 180.0,
+                    p_deg: 0.0,
+                    r_deg: 0.0,
+                    in_motion: true,
+                },
+            );
+            rec.raw(t, RawLink::NetftFromBox, &[1, 2, 3]);
+            rec.iteration(
+                t,
+                &IterationRow {
+                    iteration: i,
+                    t_s: t.as_secs_f64(),
+                    depth_mm: f64::from(i) * 0.25,
+                    lateral_mm: 0.0,
+                    force_n: 0.1,
+                    predicted_force_n: 0.12,
+                    stiffness_kpa: f64::NAN,
+                    steps: 1,
+                    reached_tolerance: false,
+                },
+            )
+            .unwrap();
+        }
+        rec.event(
+            Duration::from_secs(2),
+            "finished",
+            &serde_json::json!({"reason": "completed"}),
+        );
+        let files = rec.finish().unwrap();
+        let bytes = std::fs::read(&files.mcap).unwrap();
+        let summary = mcap::Summary::read(&bytes)
+            .unwrap()
+            .expect("a summary section");
+        let topics: Vec<String> = summary.channels.values().map(|c| c.topic.clone()).collect();
+        for topic in [
+            topics::FORCE,
+            topics::ROBOT_STATE,
+            topics::ITERATION,
+            topics::TF,
+            topics::EVENT,
+            "/raw/netft/rx",
+        ] {
+            assert!(
+                topics.iter().any(|t| t == topic),
+                "missing {topic} in {topics:?}"
+            );
+        }
+        assert!(
+            summary.channels.values().all(|c| c.schema.is_some()),
+            "every channel has a schema"
+        );
+        let messages: Vec<_> = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .collect::<Result<_, _>>()
+            .unwrap();
+        let forces = messages
+            .iter()
+            .filter(|m| m.channel.topic == topics::FORCE)
+            .count();
+        assert_eq!(forces, 10);
+        let first = messages
+            .iter()
+            .find(|m| m.channel.topic == topics::FORCE)
+            .unwrap();
+        assert_eq!(first.log_time, RecorderOptions::default().epoch_unix_ns);
+        let csv = std::fs::read_to_string(&files.csv).unwrap();
+        assert_eq!(csv.lines().count(), 11, "header + 10 rows");
+        assert!(csv.starts_with("iteration,t_s,depth_mm"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
