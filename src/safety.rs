@@ -11,8 +11,8 @@
 //! - **force**: no measured normal force above `force_limit_n`;
 //! - **sensor staleness**: no gap between force samples longer than `sensor_stale_ms` while armed;
 //! - **robot status freshness**: no gap between robot states longer than `robot_stale_ms` while armed;
-//! - **iteration overrun**: no gap between controller commands longer than `command_gap_ms_max` while a
-//!   trial is moving.
+//! - **iteration overrun**: once the autonomous loop runs, no gap between iteration records longer than
+//!   `iteration_gap_ms_max` (the controller's 120 ms budget, overrun).
 //!
 //! Any violation **latches**: every later command is blocked until [`SafetyMonitor::rearm`], and the
 //! caller is told to stop motion and retract (straight up, to `retract_z_mm`, the one move the monitor
@@ -44,8 +44,8 @@ pub struct SafetyLimits {
     pub sensor_stale_ms: f64,
     /// Longest allowed gap between robot states while armed, milliseconds.
     pub robot_stale_ms: f64,
-    /// Longest allowed gap between controller commands while a trial moves, milliseconds.
-    pub command_gap_ms_max: f64,
+    /// Longest allowed gap between autonomous iteration records, milliseconds (3 × the 120 ms budget).
+    pub iteration_gap_ms_max: f64,
     /// Height the retract goes to after a violation, millimetres (user frame).
     pub retract_z_mm: f64,
 }
@@ -62,7 +62,7 @@ impl Default for SafetyLimits {
             force_limit_n: 5.0,
             sensor_stale_ms: 50.0,
             robot_stale_ms: 250.0,
-            command_gap_ms_max: 1_000.0,
+            iteration_gap_ms_max: 360.0,
             retract_z_mm: 20.0,
         }
     }
@@ -138,8 +138,8 @@ impl SafetyLimits {
             "1 to 10000 ms",
         )?;
         range(
-            "command_gap_ms_max",
-            self.command_gap_ms_max,
+            "iteration_gap_ms_max",
+            self.iteration_gap_ms_max,
             1.0,
             600_000.0,
             "1 to 600000 ms",
@@ -246,9 +246,9 @@ pub enum Violation {
         limit_ms: f64,
     },
     /// The controller went quiet mid-trial.
-    #[error("iteration overrun: no command for {gap_ms:.1} ms (limit {limit_ms:.1} ms)")]
+    #[error("iteration overrun: no iteration for {gap_ms:.1} ms (limit {limit_ms:.1} ms)")]
     IterationOverrun {
-        /// Time since the last command.
+        /// Time since the last iteration.
         gap_ms: f64,
         /// The limit.
         limit_ms: f64,
@@ -280,6 +280,7 @@ pub struct SafetyMonitor {
     last_force_at: Option<Duration>,
     last_robot_at: Option<Duration>,
     last_command_at: Option<Duration>,
+    last_iteration_at: Option<Duration>,
     position_mm: Option<[f64; 3]>,
     last_target_mm: Option<[f64; 3]>,
     surface_z_mm: Option<f64>,
@@ -302,6 +303,7 @@ impl SafetyMonitor {
             last_force_at: None,
             last_robot_at: None,
             last_command_at: None,
+            last_iteration_at: None,
             position_mm: None,
             last_target_mm: None,
             surface_z_mm: None,
@@ -319,7 +321,12 @@ impl SafetyMonitor {
     /// Starts watching staleness from `now` (call when a trial starts moving the robot).
     pub fn arm(&mut self, now: Duration) {
         self.armed_at = Some(now);
-        self.moving = true;
+    }
+
+    /// An autonomous iteration ended at `now`: from the first one on, the overrun watch runs.
+    pub fn observe_iteration(&mut self, now: Duration) {
+        self.last_iteration_at = Some(now);
+        self.moving = self.armed_at.is_some() && self.latched.is_none();
     }
 
     /// Stops the staleness and overrun watch (a trial finished normally).
@@ -499,11 +506,11 @@ impl SafetyMonitor {
             });
         }
         if self.moving {
-            let command_gap = gap(self.last_command_at);
-            if command_gap > self.limits.command_gap_ms_max {
+            let iteration_gap = gap(self.last_iteration_at);
+            if iteration_gap > self.limits.iteration_gap_ms_max {
                 return Some(Violation::IterationOverrun {
-                    gap_ms: command_gap,
-                    limit_ms: self.limits.command_gap_ms_max,
+                    gap_ms: iteration_gap,
+                    limit_ms: self.limits.iteration_gap_ms_max,
                 });
             }
         }
@@ -533,7 +540,10 @@ impl SafetyMonitor {
         let mut next = after(self.last_force_at, self.limits.sensor_stale_ms)
             .min(after(self.last_robot_at, self.limits.robot_stale_ms));
         if self.moving {
-            next = next.min(after(self.last_command_at, self.limits.command_gap_ms_max));
+            next = next.min(after(
+                self.last_iteration_at,
+                self.limits.iteration_gap_ms_max,
+            ));
         }
         Some(next)
     }
@@ -663,13 +673,18 @@ mod tests {
         let limits = m.limits().clone();
         m.arm(t(0));
         let mut now = 0;
-        while now < 1_200 {
+        while now < 2_000 {
             now += 10;
             m.observe_force(t(now), 0.1);
             m.observe_robot(t(now), [0.0, 0.0, 0.0]);
+            // Iterations every 120 ms until 600 ms, then the loop stalls.
+            if now % 120 == 0 && now <= 600 {
+                m.observe_iteration(t(now));
+            }
             if let Some(v) = m.tick(t(now)) {
                 assert!(matches!(v, Violation::IterationOverrun { .. }), "{v:?}");
-                assert!(now as f64 > limits.command_gap_ms_max);
+                assert!(now as f64 > 600.0 + limits.iteration_gap_ms_max);
+                assert!((now as f64) < 600.0 + limits.iteration_gap_ms_max + 20.0);
                 return;
             }
         }

@@ -1,3 +1,67 @@
 //! # controller — the palpation controller, pure and sans-IO
 //!
-//! Skeleton: filled in by issue 2.
+//! This crate is the decision-making core of palpate: surface contact, static indentation and the autonomous
+//! AR-modulated palpation loop of Konstantinova et al. (paper Fig. 5), with every safety ending the paper leaves
+//! implicit. It is a deterministic state machine: inputs in, outputs out.
+//!
+//! **What it never does:** no IO, no sockets, no files, no tokio or any async runtime, no clock reads, no sleeps,
+//! no threads, no locks, no unseeded randomness (the AR noise comes from a ChaCha8 generator seeded by the config).
+//! Time is only ever an input ([`Timestamp`], nanoseconds on the caller's monotonic clock). Given the same config,
+//! mode and input sequence it produces the same outputs, bit for bit.
+//!
+//! ## Run-loop contract (str0m / quinn-proto style)
+//!
+//! 1. `let mut c = Controller::new(config, mode, now)?;` — this already queues the first command.
+//! 2. **Drain:** call [`Controller::poll`] until it returns `None`, acting on every output: send each
+//!    [`Command`] to the robot (in order), log each [`Event`], stop on [`Output::Finished`].
+//! 3. **Wait** until the next input arrives or until [`Controller::poll_timeout`], whichever is first.
+//!    `None` means there is no deadline (only after `Finished`).
+//! 4. **Mutate:** pass what happened to [`Controller::handle`] with the current `now` — a force sample (stamped
+//!    with its measurement time), robot feedback or acknowledgement, a fault — or call
+//!    [`Controller::handle_timeout`] when the deadline passed. Go to 2.
+//!
+//! Every `handle` call must be followed by draining `poll()` until `None`. Calling `handle_timeout` early (or twice)
+//! is a no-op; `handle` processes expired deadlines before the input, so a late call is safe too. `now` never goes
+//! backwards (an earlier `now` is treated as the previous one).
+//!
+//! Commands are issued one at a time: the next `MoveTo` follows only the `MoveDone` of the previous one. The single
+//! exception is an ending: a [`Command::Stop`] is emitted for the move in flight and the retract `MoveTo` supersedes
+//! it. Every ending emits a retract before [`Output::Finished`]; after `Finished` nothing moves and `handle` ignores
+//! all input. The output queue is bounded ([`MAX_QUEUED_OUTPUTS`]): undrained events beyond it are dropped and
+//! counted, commands never.
+//!
+//! Frame: robot user frame, mm, z up; the probe descends in −z and `depth_mm = contact_z_mm − z_mm`. No commanded
+//! position is ever deeper than `limits.depth_limit_mm` (≤ 6 mm) below contact or below `geometry.z_floor_mm`: a
+//! step that would be is refused, never clamped to a different size.
+//!
+//! ```
+//! use controller::{Config, Controller, Mode, Output, Timestamp};
+//! let mut c = Controller::new(Config::default(), Mode::Static, Timestamp::ZERO).unwrap();
+//! while let Some(out) = c.poll() {
+//!     if let Output::Command(cmd) = out { /* send cmd to the robot */ let _ = cmd; }
+//! }
+//! assert!(c.poll_timeout().is_some());
+//! ```
+
+pub mod ar;
+pub mod config;
+mod controller;
+mod io;
+pub mod stiffness;
+mod time;
+mod timer;
+
+pub use crate::ar::{
+    ArError, ArFit, ArModel, ArSign, FitError, Root, Roots, fit_least_squares, fit_yule_walker,
+};
+pub use crate::config::{
+    Ar, ArFeedback, Autonomous, Config, ConfigError, Contact, DEPTH_LIMIT_MAX_MM, Geometry,
+    LateralAxis, LateralRange, Limits, Speeds, StaticIndentation, Stiffness,
+};
+pub use crate::controller::{Controller, MAX_QUEUED_OUTPUTS};
+pub use crate::io::{
+    Command, EndReason, Event, Input, IterationRecord, Mode, MoveKind, Outcome, Output, Phase,
+    StepStats, Summary, Warning,
+};
+pub use crate::stiffness::{StiffnessFormula, hertz_force_n, hertz_modulus_kpa, paper_eq2_kpa};
+pub use crate::time::Timestamp;
