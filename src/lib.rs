@@ -13,5 +13,6 @@ pub mod figures;
 pub mod frames;
 pub mod recording;
 pub mod safety;
+pub mod session;
 pub mod stats;
 pub mod world;

@@ -57,7 +57,7 @@ impl Default for SafetyLimits {
             z_floor_mm: -10.0,
             box_min_mm: [-100.0, -100.0, -10.0],
             box_max_mm: [100.0, 100.0, 100.0],
-            step_mm_max: 12.0,
+            step_mm_max: 50.0,
             contact_force_n: 0.05,
             force_limit_n: 5.0,
             sensor_stale_ms: 50.0,
@@ -619,7 +619,7 @@ mod tests {
         let mut m = monitor();
         m.observe_robot(t(0), [0.0, 0.0, 10.0]);
         assert!(matches!(
-            m.check_move(t(0), [0.0, 13.0, 10.0]),
+            m.check_move(t(0), [0.0, 51.0, 10.0]),
             Verdict::Block {
                 violation: Violation::StepTooLong { .. },
                 ..

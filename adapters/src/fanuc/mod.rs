@@ -1,1 +1,18 @@
 //! Fanuc R-J3iB: simple_message over TCP and RS-232 (issue 4).
+//!
+//! - [`wire`]: the codec (pure), the one definition of every frame and the layout table;
+//! - [`envelope`]: the Cartesian safety envelope (pure), shared with the robot emulator;
+//! - [`link`]: the PC-side connection state machine (pure, `Duration` time input);
+//! - [`transport`]: the tokio shell, generic over `AsyncRead + AsyncWrite` (TCP, serial).
+//!
+//! Byte tables: `docs/protocol-fanuc.md`. Robot side: `adapters/karel/`, `docs/real-cell.md`.
+
+pub mod envelope;
+pub mod link;
+pub mod transport;
+pub mod wire;
+
+pub use envelope::{Envelope, EnvelopeError};
+pub use link::{ArmError, Event, Fault, Link, LinkConfig, MoveError, Port};
+pub use transport::{FanucClient, Snapshot, TransportError};
+pub use wire::{Body, CommType, Decoder, Frame, Pose, ReplyCode, Termination, WireError};

@@ -1,0 +1,690 @@
+//! The pure Fanuc link against a scripted robot: gates, matching, timeouts, latching, and a
+//! property that no move ever leaves a latched or disarmed link.
+
+use std::time::Duration;
+
+use adapters::fanuc::link::{Event, Fault, Link, LinkConfig, MoveError, Port};
+use adapters::fanuc::wire::{
+    Body, CartMoveReply, CartState, CommType, Decoder, Frame, Heartbeat, JointPosition, MotionDone,
+    MotionResult, Ping, Pose, RejectReason, Reset, RobotMode, RobotStatus, Termination, TriState,
+    WireError, msg_type,
+};
+use proptest::prelude::*;
+
+fn ms(v: u64) -> Duration {
+    Duration::from_millis(v)
+}
+
+fn good_status() -> RobotStatus {
+    RobotStatus {
+        drives_powered: TriState::True,
+        e_stopped: TriState::False,
+        error_code: 0,
+        in_error: TriState::False,
+        in_motion: TriState::False,
+        mode: RobotMode::Auto,
+        motion_possible: TriState::True,
+    }
+}
+
+fn home() -> Pose {
+    Pose::new(400.0, 0.0, 60.0, 180.0, 0.0, 0.0)
+}
+
+/// Everything the link sent, decoded.
+fn sent(link: &mut Link) -> Vec<Frame> {
+    let mut d = Decoder::new();
+    let mut out = Vec::new();
+    while let Some(bytes) = link.poll_transmit() {
+        d.feed(&bytes);
+        while let Some(r) = d.poll() {
+            out.push(r.expect("link sends valid frames"));
+        }
+    }
+    out
+}
+
+fn events(link: &mut Link) -> Vec<Event> {
+    std::iter::from_fn(|| link.poll_event()).collect()
+}
+
+fn feed(link: &mut Link, now: Duration, port: Port, frame: Frame) {
+    link.handle_bytes(now, port, &frame.to_bytes());
+}
+
+fn feed_state(link: &mut Link, now: Duration, status: RobotStatus, pose: Pose, done_seq: i32) {
+    feed(link, now, Port::State, Frame::topic(Body::Status(status)));
+    feed(
+        link,
+        now,
+        Port::State,
+        Frame::topic(Body::CartState(CartState {
+            seq: 0,
+            pose,
+            in_motion: false,
+            done_seq,
+        })),
+    );
+}
+
+/// An armed link at t = 10 ms with a fresh good STATUS and a pose.
+fn armed() -> Link {
+    let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+    link.arm(ms(1)).expect("arm");
+    let frames = sent(&mut link);
+    let reset_seq = frames
+        .iter()
+        .find_map(|f| match f.body {
+            Body::Reset(r) if f.comm_type == CommType::Request => Some(r.seq),
+            _ => None,
+        })
+        .expect("RESET sent");
+    feed(
+        &mut link,
+        ms(2),
+        Port::Motion,
+        Frame::reply(
+            Body::Reset(Reset {
+                seq: reset_seq,
+                alarm_code: 0,
+            }),
+            true,
+        ),
+    );
+    assert_eq!(events(&mut link), vec![Event::Armed]);
+    feed_state(&mut link, ms(10), good_status(), home(), -1);
+    link
+}
+
+fn target(dz_mm: f32) -> Pose {
+    let mut p = home();
+    p.z_mm += dz_mm;
+    p
+}
+
+#[test]
+fn starts_disarmed_and_heartbeats_every_period() {
+    let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+    assert!(!link.is_armed());
+    assert!(matches!(
+        link.send_move(ms(0), target(-1.0), 5.0, Termination::Fine),
+        Err(MoveError::NotArmed)
+    ));
+    let mut seqs = Vec::new();
+    let mut now = Duration::ZERO;
+    for _ in 0..5 {
+        now = link.poll_timeout().min(now + ms(100));
+        link.handle_timeout(now);
+        // Keep the peer alive so only heartbeats are due.
+        feed(
+            &mut link,
+            now,
+            Port::Motion,
+            Frame::topic(Body::Heartbeat(Heartbeat {
+                seq: seqs.len() as i32,
+                time_ms: 0,
+            })),
+        );
+        feed(
+            &mut link,
+            now,
+            Port::State,
+            Frame::topic(Body::Status(good_status())),
+        );
+        for f in sent(&mut link) {
+            if let Body::Heartbeat(hb) = f.body {
+                seqs.push((now, hb.seq));
+            }
+        }
+    }
+    let expected: Vec<(Duration, i32)> = (0..5).map(|i| (ms(100 * i as u64), i)).collect();
+    assert_eq!(seqs, expected);
+}
+
+#[test]
+fn move_gates_status_pose_and_sequence() {
+    let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+    link.arm(ms(1)).expect("arm");
+    let _ = sent(&mut link);
+    feed(
+        &mut link,
+        ms(2),
+        Port::Motion,
+        Frame::reply(
+            Body::Reset(Reset {
+                seq: 1,
+                alarm_code: 0,
+            }),
+            true,
+        ),
+    );
+    assert!(link.is_armed());
+    assert!(matches!(
+        link.send_move(ms(3), target(-1.0), 5.0, Termination::Fine),
+        Err(MoveError::StatusStale { age_ms: None })
+    ));
+    feed(
+        &mut link,
+        ms(4),
+        Port::State,
+        Frame::topic(Body::Status(good_status())),
+    );
+    assert!(matches!(
+        link.send_move(ms(5), target(-1.0), 5.0, Termination::Fine),
+        Err(MoveError::NoPose)
+    ));
+    feed_state(&mut link, ms(6), good_status(), home(), -1);
+    assert!(matches!(
+        link.send_move(ms(200), target(-1.0), 5.0, Termination::Fine),
+        Err(MoveError::StatusStale { age_ms: Some(194) })
+    ));
+    let seq = link
+        .send_move(ms(20), target(-1.0), 5.0, Termination::Cnt(20))
+        .expect("allowed");
+    assert_eq!(seq, 1);
+    let frames = sent(&mut link);
+    let Some(Body::CartMove(cmd)) = frames
+        .iter()
+        .map(|f| f.body)
+        .find(|b| matches!(b, Body::CartMove(_)))
+    else {
+        panic!("no CART_MOVE in {frames:?}")
+    };
+    assert_eq!(
+        (cmd.seq, cmd.uframe, cmd.utool, cmd.termination),
+        (1, 8, 8, Termination::Cnt(20))
+    );
+    assert_eq!(cmd.target, target(-1.0));
+    // The step is measured from the last commanded target, not from the (old) reported pose.
+    let seq2 = link
+        .send_move(ms(21), target(-2.5), 5.0, Termination::Fine)
+        .expect("1.5 mm step");
+    assert_eq!(seq2, 2);
+    assert!(matches!(
+        link.send_move(ms(22), target(-3.0), 5.0, Termination::Fine),
+        Err(MoveError::Busy { in_flight: 2 })
+    ));
+}
+
+#[test]
+fn robot_not_ready_status_refuses_then_latches() {
+    let mut link = armed();
+    let mut bad = good_status();
+    bad.motion_possible = TriState::False;
+    // Within the grace window after arming a bad STATUS refuses but does not latch.
+    feed(
+        &mut link,
+        ms(20),
+        Port::State,
+        Frame::topic(Body::Status(bad)),
+    );
+    assert!(link.latched().is_none());
+    assert!(matches!(
+        link.send_move(ms(21), target(-1.0), 5.0, Termination::Fine),
+        Err(MoveError::RobotNotReady { .. })
+    ));
+    feed(
+        &mut link,
+        ms(100),
+        Port::State,
+        Frame::topic(Body::Status(bad)),
+    );
+    assert!(matches!(link.latched(), Some(Fault::RobotNotReady { .. })));
+    let mut estop = good_status();
+    estop.e_stopped = TriState::True;
+    estop.error_code = 11001;
+    let mut link = armed();
+    feed(
+        &mut link,
+        ms(100),
+        Port::State,
+        Frame::topic(Body::Status(estop)),
+    );
+    assert_eq!(link.latched(), Some(&Fault::EStop { error_code: 11001 }));
+    let frames = sent(&mut link);
+    assert!(
+        frames
+            .iter()
+            .any(|f| matches!(f.body, Body::JointTrajPt(p) if p.seq == -4)),
+        "a latch sends STOP_TRAJECTORY"
+    );
+}
+
+#[test]
+fn replies_are_matched_by_seq() {
+    let mut link = armed();
+    let seq = link
+        .send_move(ms(20), target(-1.0), 5.0, Termination::Fine)
+        .expect("move");
+    let _ = sent(&mut link);
+    let reply = |seq, ok: bool, reason| {
+        Frame::reply(
+            Body::CartMoveReply(CartMoveReply {
+                seq,
+                reason,
+                alarm_code: 0,
+            }),
+            ok,
+        )
+    };
+    feed(
+        &mut link,
+        ms(22),
+        Port::Motion,
+        reply(seq, true, RejectReason::Accepted),
+    );
+    assert_eq!(events(&mut link), vec![Event::MoveAccepted { seq }]);
+    feed(
+        &mut link,
+        ms(60),
+        Port::Motion,
+        Frame::topic(Body::MotionDone(MotionDone {
+            seq,
+            result: MotionResult::Completed,
+            alarm_code: 0,
+            pose: target(-1.0),
+        })),
+    );
+    assert_eq!(
+        events(&mut link),
+        vec![Event::MoveDone {
+            seq,
+            pose: Some(target(-1.0))
+        }]
+    );
+    // A reply nobody asked for latches.
+    feed(
+        &mut link,
+        ms(61),
+        Port::Motion,
+        reply(seq + 5, true, RejectReason::Accepted),
+    );
+    assert_eq!(
+        link.latched(),
+        Some(&Fault::Unexpected {
+            msg_type: msg_type::CART_MOVE_REPLY,
+            seq: seq + 5
+        })
+    );
+}
+
+#[test]
+fn rejection_latches_with_reason() {
+    let mut link = armed();
+    let seq = link
+        .send_move(ms(20), target(-1.0), 5.0, Termination::Fine)
+        .expect("move");
+    let reply = Frame::reply(
+        Body::CartMoveReply(CartMoveReply {
+            seq,
+            reason: RejectReason::SoftLimit,
+            alarm_code: 15017,
+        }),
+        false,
+    );
+    feed(&mut link, ms(21), Port::Motion, reply);
+    assert_eq!(
+        link.latched(),
+        Some(&Fault::MoveRejected {
+            seq,
+            reason: RejectReason::SoftLimit,
+            alarm_code: 15017
+        })
+    );
+    assert!(matches!(
+        link.send_move(ms(22), target(-1.0), 5.0, Termination::Fine),
+        Err(MoveError::Latched(_))
+    ));
+}
+
+#[test]
+fn done_seq_in_cart_state_completes_moves() {
+    let mut link = armed();
+    let seq = link
+        .send_move(ms(20), target(-1.0), 5.0, Termination::Fine)
+        .expect("move");
+    feed(
+        &mut link,
+        ms(21),
+        Port::Motion,
+        Frame::reply(
+            Body::CartMoveReply(CartMoveReply {
+                seq,
+                reason: RejectReason::Accepted,
+                alarm_code: 0,
+            }),
+            true,
+        ),
+    );
+    let _ = events(&mut link);
+    feed_state(&mut link, ms(40), good_status(), target(-1.0), seq);
+    assert_eq!(events(&mut link), vec![Event::MoveDone { seq, pose: None }]);
+}
+
+#[test]
+fn timeouts_reply_motion_and_peer() {
+    // Reply timeout.
+    let mut link = armed();
+    let seq = link
+        .send_move(ms(20), target(-1.0), 5.0, Termination::Fine)
+        .expect("move");
+    link.handle_timeout(ms(320));
+    assert!(link.latched().is_none(), "not before reply_timeout_ms");
+    let t = link.poll_timeout();
+    assert!(t <= ms(321), "deadline {t:?}");
+    link.handle_timeout(ms(321));
+    assert!(
+        matches!(link.latched(), Some(Fault::ReplyTimeout { msg_type: msg_type::CART_MOVE, seq: s, .. }) if *s == seq)
+    );
+
+    // Motion timeout: 1 mm at 5 mm/s = 0.2 s nominal → 2 × 0.2 s + 1 s margin after acceptance.
+    let mut link = armed();
+    let seq = link
+        .send_move(ms(20), target(-1.0), 5.0, Termination::Fine)
+        .expect("move");
+    feed(
+        &mut link,
+        ms(21),
+        Port::Motion,
+        Frame::reply(
+            Body::CartMoveReply(CartMoveReply {
+                seq,
+                reason: RejectReason::Accepted,
+                alarm_code: 0,
+            }),
+            true,
+        ),
+    );
+    for t in (40..1400).step_by(40) {
+        feed(
+            &mut link,
+            ms(t),
+            Port::Motion,
+            Frame::topic(Body::Heartbeat(Heartbeat {
+                seq: (t / 40) as i32,
+                time_ms: 0,
+            })),
+        );
+        feed(
+            &mut link,
+            ms(t),
+            Port::State,
+            Frame::topic(Body::Status(good_status())),
+        );
+        link.handle_timeout(ms(t));
+        if t < 1421 - 40 {
+            assert!(
+                link.latched().is_none(),
+                "latched early at {t}: {:?}",
+                link.latched()
+            );
+        }
+    }
+    link.handle_timeout(ms(1500));
+    assert!(
+        matches!(link.latched(), Some(Fault::MotionTimeout { seq: s, .. }) if *s == seq),
+        "{:?}",
+        link.latched()
+    );
+
+    // Silent motion port.
+    let mut link = armed();
+    link.handle_timeout(ms(500));
+    assert!(link.latched().is_none());
+    link.handle_timeout(ms(503));
+    assert!(
+        matches!(
+            link.latched(),
+            Some(Fault::PeerSilent {
+                port: Port::Motion,
+                ..
+            })
+        ),
+        "{:?}",
+        link.latched()
+    );
+}
+
+#[test]
+fn heartbeat_gap_and_framing_errors_latch() {
+    let mut link = armed();
+    feed(
+        &mut link,
+        ms(20),
+        Port::Motion,
+        Frame::topic(Body::Heartbeat(Heartbeat { seq: 4, time_ms: 0 })),
+    );
+    feed(
+        &mut link,
+        ms(30),
+        Port::Motion,
+        Frame::topic(Body::Heartbeat(Heartbeat { seq: 6, time_ms: 0 })),
+    );
+    assert_eq!(
+        link.latched(),
+        Some(&Fault::HeartbeatGap {
+            expected: 5,
+            got: 6
+        })
+    );
+
+    let mut link = armed();
+    link.handle_bytes(ms(20), Port::State, &(-7_i32).to_be_bytes());
+    assert_eq!(
+        link.latched(),
+        Some(&Fault::Framing {
+            port: Port::State,
+            error: WireError::NegativeLength { length: -7 }
+        })
+    );
+
+    let mut link = armed();
+    let mut unknown = 16_i32.to_be_bytes().to_vec();
+    for w in [1499_i32, 1, 0, 0] {
+        unknown.extend_from_slice(&w.to_be_bytes());
+    }
+    link.handle_bytes(ms(20), Port::Motion, &unknown);
+    assert_eq!(
+        link.latched(),
+        Some(&Fault::Framing {
+            port: Port::Motion,
+            error: WireError::UnknownMsgType {
+                msg_type: 1499,
+                length: 16
+            }
+        })
+    );
+}
+
+#[test]
+fn rearm_after_latch_keeps_sequence_and_refused_reset_stays_latched() {
+    let mut link = armed();
+    let first = link
+        .send_move(ms(20), target(-1.0), 5.0, Termination::Fine)
+        .expect("move");
+    link.stop(ms(21));
+    assert_eq!(link.latched(), Some(&Fault::StopRequested));
+    link.arm(ms(30)).expect("arm");
+    let reset_seq = sent(&mut link)
+        .iter()
+        .find_map(|f| match f.body {
+            Body::Reset(r) => Some(r.seq),
+            _ => None,
+        })
+        .expect("RESET");
+    assert!(matches!(
+        link.arm(ms(31)),
+        Err(adapters::fanuc::link::ArmError::InProgress)
+    ));
+    feed(
+        &mut link,
+        ms(32),
+        Port::Motion,
+        Frame::reply(
+            Body::Reset(Reset {
+                seq: reset_seq,
+                alarm_code: 11001,
+            }),
+            false,
+        ),
+    );
+    assert!(events(&mut link).contains(&Event::ArmRefused { alarm_code: 11001 }));
+    assert!(!link.is_armed());
+    link.arm(ms(40)).expect("arm again");
+    feed(
+        &mut link,
+        ms(41),
+        Port::Motion,
+        Frame::reply(
+            Body::Reset(Reset {
+                seq: reset_seq + 1,
+                alarm_code: 0,
+            }),
+            true,
+        ),
+    );
+    assert!(link.is_armed());
+    feed_state(&mut link, ms(120), good_status(), home(), -1);
+    let second = link
+        .send_move(ms(121), target(-1.0), 5.0, Termination::Fine)
+        .expect("move after re-arm");
+    assert_eq!(second, first + 1);
+}
+
+#[test]
+fn answers_robot_ping_and_accepts_stop_reply() {
+    let mut link = armed();
+    feed(
+        &mut link,
+        ms(20),
+        Port::Motion,
+        Frame::request(Body::Ping(Ping::Empty)),
+    );
+    assert!(sent(&mut link).contains(&Frame::reply(Body::Ping(Ping::Empty), true)));
+    link.stop(ms(21));
+    let _ = sent(&mut link);
+    feed(
+        &mut link,
+        ms(22),
+        Port::Motion,
+        Frame::reply(
+            Body::JointPosition(JointPosition {
+                seq: -4,
+                joints_rad: [0.0; 10],
+            }),
+            true,
+        ),
+    );
+    // The STOP is answered: no reply timeout later (the link stays latched by the stop only).
+    feed(
+        &mut link,
+        ms(300),
+        Port::Motion,
+        Frame::topic(Body::Heartbeat(Heartbeat { seq: 0, time_ms: 0 })),
+    );
+    feed(
+        &mut link,
+        ms(300),
+        Port::State,
+        Frame::topic(Body::Status(good_status())),
+    );
+    link.handle_timeout(ms(400));
+    assert_eq!(link.latched(), Some(&Fault::StopRequested));
+}
+
+#[derive(Debug, Clone)]
+enum Op {
+    Advance(u16),
+    Arm,
+    Move(i8, i8),
+    Status(bool),
+    Reply(i8, bool),
+    ResetReply(i8, bool),
+    Bytes(Vec<u8>),
+    Done(i8),
+}
+
+fn arb_op() -> impl Strategy<Value = Op> {
+    prop_oneof![
+        (0..300_u16).prop_map(Op::Advance),
+        Just(Op::Arm),
+        (-30..30_i8, -30..30_i8).prop_map(|(a, b)| Op::Move(a, b)),
+        any::<bool>().prop_map(Op::Status),
+        (-2..6_i8, any::<bool>()).prop_map(|(s, ok)| Op::Reply(s, ok)),
+        (-1..4_i8, any::<bool>()).prop_map(|(s, ok)| Op::ResetReply(s, ok)),
+        prop::collection::vec(any::<u8>(), 0..40).prop_map(Op::Bytes),
+        (-1..6_i8).prop_map(Op::Done),
+    ]
+}
+
+fn cases() -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+        .max(1000)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(cases()))]
+
+    /// Whatever the robot says: no move leaves a latched or disarmed link, every move passes the
+    /// envelope box and speed, and move seqs are strictly +1.
+    #[test]
+    fn no_move_while_latched_and_seq_strictly_increasing(ops in prop::collection::vec(arb_op(), 1..60)) {
+        let config = LinkConfig::default();
+        let mut link = Link::new(config, Duration::ZERO);
+        let mut now = Duration::ZERO;
+        let mut last_seq: Option<i32> = None;
+        let mut last_target: Option<Pose> = None;
+        feed_state(&mut link, now, good_status(), home(), -1);
+        for op in ops {
+            let gate_open_before = link.is_armed() && link.latched().is_none();
+            match op {
+                Op::Advance(d) => {
+                    now += ms(u64::from(d));
+                    if now >= link.poll_timeout() {
+                        link.handle_timeout(now);
+                    }
+                }
+                Op::Arm => { let _ = link.arm(now); }
+                Op::Move(dx, dz) => {
+                    let base = last_target.unwrap_or(home());
+                    let mut t = base;
+                    t.x_mm += f32::from(dx) * 0.1;
+                    t.z_mm += f32::from(dz) * 0.1;
+                    let _ = link.send_move(now, t, 5.0, Termination::Fine);
+                }
+                Op::Status(ok) => {
+                    let mut s = good_status();
+                    if !ok { s.in_error = TriState::True; }
+                    feed_state(&mut link, now, s, last_target.unwrap_or(home()), -1);
+                }
+                Op::Reply(s, ok) => {
+                    let seq = last_seq.unwrap_or(0) + i32::from(s);
+                    let reason = if ok { RejectReason::Accepted } else { RejectReason::BelowFloor };
+                    feed(&mut link, now, Port::Motion, Frame::reply(Body::CartMoveReply(CartMoveReply { seq, reason, alarm_code: 0 }), ok));
+                }
+                Op::ResetReply(s, ok) => feed(&mut link, now, Port::Motion, Frame::reply(Body::Reset(Reset { seq: i32::from(s), alarm_code: 0 }), ok)),
+                Op::Bytes(b) => link.handle_bytes(now, Port::Motion, &b),
+                Op::Done(s) => {
+                    let seq = last_seq.unwrap_or(0) + i32::from(s);
+                    feed(&mut link, now, Port::Motion, Frame::topic(Body::MotionDone(MotionDone { seq, result: MotionResult::Completed, alarm_code: 0, pose: home() })));
+                }
+            }
+            let _ = events(&mut link);
+            for f in sent(&mut link) {
+                if let Body::CartMove(cmd) = f.body {
+                    prop_assert!(gate_open_before, "CART_MOVE from a latched/disarmed link");
+                    if let Some(prev) = last_seq {
+                        prop_assert_eq!(cmd.seq, prev + 1);
+                    }
+                    prop_assert!(config.envelope.contains(&cmd.target));
+                    prop_assert!(cmd.speed_mm_s > 0.0 && f64::from(cmd.speed_mm_s) <= config.envelope.speed_max_mm_s);
+                    last_seq = Some(cmd.seq);
+                    last_target = Some(cmd.target);
+                }
+            }
+        }
+    }
+}
