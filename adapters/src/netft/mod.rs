@@ -1,1 +1,22 @@
 //! ATI Net F/T: RDT over UDP, TCP 49151 and HTTP configuration (issue 3).
+//!
+//! Layers, each usable on its own:
+//! - [`wire`] (pure): every byte layout — RDT requests and records, the status word, the TCP 49151
+//!   commands and replies, unit codes, counts → N and N·m. `mock-hw` speaks through it too.
+//! - [`link`] (pure, time as input): the RDT connection state machine — wrap-aware sequence classes,
+//!   ft_sequence stall/reboot checks, staleness watchdog, start retries, host tare, typed faults.
+//! - [`config`] (pure): parsing the box's `netftapi2.xml` into the active [`config::DeviceConfig`].
+//! - [`transport`] (tokio): configuration discovery (override, HTTP, TCP READCALINFO), the UDP
+//!   socket with a large receive buffer, and the receive task that drains every datagram.
+
+pub mod config;
+pub mod link;
+pub mod transport;
+pub mod wire;
+
+pub use config::{ConfigSource, DeviceConfig};
+pub use link::{
+    Fault, FaultKind, Link, LinkConfig, LinkCounters, LinkEvent, LinkState, Order, Sample, Time,
+};
+pub use transport::{Diagnostics, NetFtStream, TransportConfig, TransportError};
+pub use wire::{RdtCommand, RdtRecord, RdtRequest, Scaling, Status, WireError};

@@ -1,1 +1,20 @@
 //! The ATI Net F/T box emulator (issue 3).
+//!
+//! - [`model`] (pure): the box — ft_sequence at 7000 Hz from power-up, rdt_sequence from 1 per
+//!   start, sample counts, rate rounding, buffered mode, last requester wins, bias, threshold latch,
+//!   Nano17 SI-12-0.12 saturation, TCP 49151 replies, the web pages and CGI settings. Bytes and
+//!   `now` in; datagrams, replies and [`model::NetFtBox::next_deadline`] out. Every byte goes through
+//!   `adapters::netft::wire`.
+//! - [`source`]: the [`source::ForceSource`] trait (scripted profiles now, the tissue phantom later).
+//! - [`faults`]: one seeded [`faults::FaultOptions`] struct and the [`faults::Injected`] tally.
+//! - [`server`] (tokio): UDP RDT, TCP 49151 and HTTP loopback servers on 127.0.0.1.
+
+pub mod faults;
+pub mod model;
+pub mod server;
+pub mod source;
+
+pub use faults::{FaultOptions, Injected, Window};
+pub use model::{Calibration, HttpReply, NetFtBox, NetFtOptions, rounded_rate_hz};
+pub use server::{MockNetFt, MockPorts, SharedModel, spawn_http, spawn_tcp, spawn_udp};
+pub use source::{ConstantWrench, ForceSource, ScriptedProfile};
