@@ -1,0 +1,331 @@
+//! Phantom configuration: the silicone block, the indenter, the viscoelastic and friction
+//! constants and the embedded inclusions. Every default is listed with its source in
+//! `docs/physics.md`.
+
+use serde::{Deserialize, Serialize};
+
+/// Most inclusions one phantom may hold (each costs one term per force evaluation).
+pub const MAX_INCLUSIONS: usize = 8;
+
+/// Ecoflex 00-10 + 50 % thinner, uniaxial compression, mean of
+/// `abubakardawood/phantom-material-database` (19.37 kPa). The **default** background, used as
+/// the **instantaneous** modulus (see `docs/physics.md` §2.1): it keeps the paper's protocol
+/// inside a 5 N force limit and near the 20 kPa reasoning of the reference.
+pub const ECOFLEX_00_10_THINNER_50_MODULUS_KPA: f64 = 19.37;
+
+/// Ecoflex 00-30, uniaxial compression, mean of `abubakardawood/phantom-material-database`
+/// (97.26 ± 4.16 kPa), a named alternative to the default. Select it with
+/// `config.block.modulus_kpa = ECOFLEX_00_30_MODULUS_KPA` (or `block.modulus_kpa: 97.26` in a
+/// serialised config); every force then scales by ≈ 5.02 (`docs/physics.md` §2.1).
+pub const ECOFLEX_00_30_MODULUS_KPA: f64 = 97.26;
+
+/// Modulus of the default background silicone, kPa
+/// ([`ECOFLEX_00_10_THINNER_50_MODULUS_KPA`]).
+pub const DEFAULT_BACKGROUND_MODULUS_KPA: f64 = ECOFLEX_00_10_THINNER_50_MODULUS_KPA;
+
+/// SLS constants of `nherzig/Simulation-palpation-no-nodule` (E0 = 58.309 kPa, E1 = 53.513 kPa,
+/// η1 = 202.18 kPa·s): relaxing fraction E1 / (E0 + E1).
+pub const SLS_RELAXATION_FRACTION: f64 = 53.513 / (58.309 + 53.513);
+
+/// SLS relaxation time η1 / E1 of the same source, in seconds (≈ 3.778 s).
+pub const SLS_RELAXATION_TIME_S: f64 = 202.18 / 53.513;
+
+/// How the bottom of the block is held (finite-thickness correction, `docs/physics.md` §2.3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BaseCondition {
+    /// Cast onto and bonded to a rigid base (Dimitriadis et al. 2002, bonded coefficients).
+    Bonded,
+    /// Resting on a rigid, frictionless base (Dimitriadis et al. 2002, non-bonded coefficients).
+    Unbonded,
+    /// No base correction: an elastic half-space (plain Hertz geometry).
+    HalfSpace,
+}
+
+/// The silicone block (background material).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Block {
+    /// Instantaneous (short-time) Young's modulus of the background silicone, kPa.
+    pub modulus_kpa: f64,
+    /// Poisson ratio, in [0, 0.5].
+    pub poisson_ratio: f64,
+    /// Block thickness (surface to base), mm.
+    pub thickness_mm: f64,
+    /// Block extent along x, mm (centred on the phantom origin; description only).
+    pub length_mm: f64,
+    /// Block extent along y, mm (centred on the phantom origin; description only).
+    pub width_mm: f64,
+    /// How the block is held at its base.
+    pub base: BaseCondition,
+    /// Depth, in indenter radii, where the Hertz branch hands over to the F ∝ d² branch
+    /// (λ of `docs/physics.md` §2.2). `f64::INFINITY` gives pure Hertz.
+    pub deep_crossover_radii: f64,
+}
+
+/// The rigid spherical indenter.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Indenter {
+    /// Sphere radius, mm (the paper's 8 mm sphere is taken as a diameter: R = 4 mm).
+    pub radius_mm: f64,
+}
+
+/// Standard-linear-solid constants, as a normalised relaxation function
+/// ψ(t) = (1 − g) + g·e^{−t/τ}.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Viscoelastic {
+    /// g: fraction of the instantaneous force that relaxes away under a held indentation, [0, 1).
+    pub relaxation_fraction: f64,
+    /// τ: relaxation time at fixed indentation, s.
+    pub relaxation_time_s: f64,
+}
+
+impl Viscoelastic {
+    /// Purely elastic material (no relaxation).
+    pub const ELASTIC: Self = Self {
+        relaxation_fraction: 0.0,
+        relaxation_time_s: 1.0,
+    };
+    /// The SLS constants of `nherzig/Simulation-palpation-no-nodule` (≈ 48 %, τ ≈ 3.78 s).
+    pub const SLS_DEFAULT: Self = Self {
+        relaxation_fraction: SLS_RELAXATION_FRACTION,
+        relaxation_time_s: SLS_RELAXATION_TIME_S,
+    };
+}
+
+/// Tangential contact behaviour (Mindlin shear spring with a Coulomb limit).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Friction {
+    /// Coulomb friction coefficient between indenter and silicone, >= 0.
+    pub coefficient: f64,
+}
+
+/// A stiff spherical inclusion (nodule) in the block.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Inclusion {
+    /// Nodule diameter, mm.
+    pub diameter_mm: f64,
+    /// Depth of the nodule's top below the undeformed surface, mm.
+    pub top_depth_mm: f64,
+    /// Lateral position of the nodule centre, phantom frame, mm.
+    pub x_mm: f64,
+    /// Lateral position of the nodule centre, phantom frame, mm.
+    pub y_mm: f64,
+    /// Young's modulus of the nodule over that of the background, >= 1.
+    pub modulus_ratio: f64,
+}
+
+impl Inclusion {
+    /// Default nodule-to-background modulus ratio ([inferred], `docs/physics.md` §3).
+    pub const DEFAULT_MODULUS_RATIO: f64 = 3.0;
+    /// Depth of the paper's nodules below the surface, mm.
+    pub const PAPER_TOP_DEPTH_MM: f64 = 5.0;
+}
+
+/// Everything that defines one phantom.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PhantomConfig {
+    /// Background silicone block.
+    pub block: Block,
+    /// Spherical indenter.
+    pub indenter: Indenter,
+    /// Relaxation (SLS) constants; `Viscoelastic::ELASTIC` disables it.
+    pub viscoelastic: Viscoelastic,
+    /// Tangential contact constants.
+    pub friction: Friction,
+    /// Embedded nodules, at most [`MAX_INCLUSIONS`].
+    pub inclusions: Vec<Inclusion>,
+}
+
+impl Default for PhantomConfig {
+    /// Ecoflex 00-10 + 50 % thinner block (19.37 kPa instantaneous), 40 mm thick, bonded, no
+    /// inclusion, R = 4 mm, SLS relaxation on.
+    fn default() -> Self {
+        Self {
+            block: Block {
+                modulus_kpa: DEFAULT_BACKGROUND_MODULUS_KPA,
+                poisson_ratio: 0.5,
+                thickness_mm: 40.0,
+                length_mm: 150.0,
+                width_mm: 100.0,
+                base: BaseCondition::Bonded,
+                deep_crossover_radii: 3.0,
+            },
+            indenter: Indenter { radius_mm: 4.0 },
+            viscoelastic: Viscoelastic::SLS_DEFAULT,
+            friction: Friction { coefficient: 0.6 },
+            inclusions: Vec::new(),
+        }
+    }
+}
+
+/// The geometry the world needs to place the phantom.
+///
+/// Phantom frame: origin on the base plane below the block centre, z up, x/y lateral. The
+/// undeformed top surface is the plane z = `surface_z_mm`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PhantomGeometry {
+    /// Height of the undeformed surface above the base plane, mm (= block thickness).
+    pub surface_z_mm: f64,
+    /// Block extent along x, mm.
+    pub length_mm: f64,
+    /// Block extent along y, mm.
+    pub width_mm: f64,
+}
+
+impl PhantomGeometry {
+    /// Indentation depth below the undeformed surface of a probe tip at height `tip_z_mm`
+    /// (phantom frame). Positive means pressed in; `<= 0` means not touching.
+    #[must_use]
+    pub fn depth_mm(&self, tip_z_mm: f64) -> f64 {
+        self.surface_z_mm - tip_z_mm
+    }
+}
+
+/// A configuration value that cannot describe a physical phantom.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PhantomConfigError {
+    /// A field is NaN/infinite or outside its allowed range.
+    #[error("{field} = {value} is outside [{min}, {max}]")]
+    OutOfRange {
+        /// Dotted path of the field, e.g. `block.modulus_kpa` or `inclusions[2].diameter_mm`.
+        field: String,
+        /// The rejected value.
+        value: f64,
+        /// Smallest allowed value.
+        min: f64,
+        /// Largest allowed value.
+        max: f64,
+    },
+    /// More inclusions than [`MAX_INCLUSIONS`].
+    #[error("{count} inclusions given, at most {max} are supported")]
+    TooManyInclusions {
+        /// Inclusions given.
+        count: usize,
+        /// Supported maximum.
+        max: usize,
+    },
+    /// An inclusion reaches below the base of the block.
+    #[error(
+        "inclusions[{index}] reaches {bottom_depth_mm} mm deep, the block is {thickness_mm} mm thick"
+    )]
+    InclusionBelowBase {
+        /// Index of the inclusion.
+        index: usize,
+        /// Depth of the nodule's bottom, mm.
+        bottom_depth_mm: f64,
+        /// Block thickness, mm.
+        thickness_mm: f64,
+    },
+}
+
+fn check(field: &str, value: f64, min: f64, max: f64) -> Result<(), PhantomConfigError> {
+    // `contains` is false for NaN, so NaN is rejected too.
+    if (min..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(PhantomConfigError::OutOfRange {
+            field: field.to_owned(),
+            value,
+            min,
+            max,
+        })
+    }
+}
+
+impl PhantomConfig {
+    /// Checks every field; [`crate::phantom::Phantom::new`] calls this.
+    ///
+    /// # Errors
+    /// The first field found outside its range, with its path and value.
+    pub fn validate(&self) -> Result<(), PhantomConfigError> {
+        let b = &self.block;
+        check("block.modulus_kpa", b.modulus_kpa, 1e-3, 1e7)?;
+        check("block.poisson_ratio", b.poisson_ratio, 0.0, 0.5)?;
+        check("block.thickness_mm", b.thickness_mm, 1.0, 1e4)?;
+        check("block.length_mm", b.length_mm, 1.0, 1e5)?;
+        check("block.width_mm", b.width_mm, 1.0, 1e5)?;
+        if b.deep_crossover_radii != f64::INFINITY {
+            check(
+                "block.deep_crossover_radii",
+                b.deep_crossover_radii,
+                1e-2,
+                1e6,
+            )?;
+        }
+        check("indenter.radius_mm", self.indenter.radius_mm, 0.05, 1e3)?;
+        check(
+            "viscoelastic.relaxation_fraction",
+            self.viscoelastic.relaxation_fraction,
+            0.0,
+            0.99,
+        )?;
+        check(
+            "viscoelastic.relaxation_time_s",
+            self.viscoelastic.relaxation_time_s,
+            1e-4,
+            1e6,
+        )?;
+        check("friction.coefficient", self.friction.coefficient, 0.0, 10.0)?;
+        if self.inclusions.len() > MAX_INCLUSIONS {
+            return Err(PhantomConfigError::TooManyInclusions {
+                count: self.inclusions.len(),
+                max: MAX_INCLUSIONS,
+            });
+        }
+        for (index, inc) in self.inclusions.iter().enumerate() {
+            check(
+                &format!("inclusions[{index}].diameter_mm"),
+                inc.diameter_mm,
+                0.1,
+                1e3,
+            )?;
+            check(
+                &format!("inclusions[{index}].top_depth_mm"),
+                inc.top_depth_mm,
+                0.0,
+                1e4,
+            )?;
+            check(&format!("inclusions[{index}].x_mm"), inc.x_mm, -1e5, 1e5)?;
+            check(&format!("inclusions[{index}].y_mm"), inc.y_mm, -1e5, 1e5)?;
+            check(
+                &format!("inclusions[{index}].modulus_ratio"),
+                inc.modulus_ratio,
+                1.0,
+                1e4,
+            )?;
+            let bottom_depth_mm = inc.top_depth_mm + inc.diameter_mm;
+            if bottom_depth_mm >= b.thickness_mm {
+                return Err(PhantomConfigError::InclusionBelowBase {
+                    index,
+                    bottom_depth_mm,
+                    thickness_mm: b.thickness_mm,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Where the world must put the phantom (pure description, no state).
+    #[must_use]
+    pub fn geometry(&self) -> PhantomGeometry {
+        PhantomGeometry {
+            surface_z_mm: self.block.thickness_mm,
+            length_mm: self.block.length_mm,
+            width_mm: self.block.width_mm,
+        }
+    }
+
+    /// Height of the undeformed surface above the base plane (phantom frame), mm.
+    #[must_use]
+    pub fn surface_z_mm(&self) -> f64 {
+        self.block.thickness_mm
+    }
+
+    /// The same phantom without relaxation (purely elastic mode).
+    #[must_use]
+    pub fn elastic(mut self) -> Self {
+        self.viscoelastic = Viscoelastic::ELASTIC;
+        self
+    }
+}

@@ -1,0 +1,277 @@
+//! The stateful phantom: viscoelastic (SLS) history with unilateral contact, and the
+//! tangential stick/slip spring. Update laws: `docs/physics.md` §4 and §5.
+
+use super::config::{PhantomConfig, PhantomConfigError, PhantomGeometry};
+use super::contact::{ContactLaw, ElasticContact};
+
+/// Finite lateral coordinates are clamped to ±this many mm before use.
+const POSITION_LIMIT_MM: f64 = 1e9;
+
+fn limit_position(v_mm: f64) -> f64 {
+    if v_mm.is_finite() {
+        v_mm.clamp(-POSITION_LIMIT_MM, POSITION_LIMIT_MM)
+    } else {
+        f64::NAN
+    }
+}
+
+/// Where the indenter tip is, in the phantom frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ProbePosition {
+    /// Lateral position of the sphere's lowest point, mm.
+    pub x_mm: f64,
+    /// Lateral position of the sphere's lowest point, mm.
+    pub y_mm: f64,
+    /// Penetration of the sphere's lowest point below the undeformed surface, mm;
+    /// `<= 0` means not touching. Use [`PhantomGeometry::depth_mm`] to get it from a tip height.
+    pub depth_mm: f64,
+}
+
+/// Force of the tissue on the indenter, phantom frame (z up).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactWrench {
+    /// Tangential force along x, N (opposes the lateral motion that loaded the contact).
+    pub fx_n: f64,
+    /// Tangential force along y, N.
+    pub fy_n: f64,
+    /// Compressive normal force pushing the probe up (+z), N, always >= 0.
+    pub fz_n: f64,
+}
+
+/// Step-size dependent coefficients of the exact exponential update, cached per Δt.
+#[derive(Debug, Clone, Copy)]
+struct StepCoefficients {
+    dt_s: f64,
+    /// e^{−Δt/τ}
+    decay: f64,
+    /// 1 − (1 − e^{−Δt/τ})·τ/Δt: weight of the end-of-step input for a linear input ramp.
+    ramp: f64,
+    /// e^{−(1−g)·Δt/τ}: free recovery (zero load) of the internal variable.
+    free_decay: f64,
+}
+
+impl StepCoefficients {
+    fn new(dt_s: f64, tau_s: f64, g_inf: f64) -> Self {
+        let x = dt_s / tau_s;
+        let (decay, ramp) = if x < 1e-3 {
+            // Series of 1 − (1 − e^{−x})/x, exact to O(x⁴).
+            ((-x).exp(), x * (0.5 - x * (1.0 / 6.0 - x / 24.0)))
+        } else {
+            let em1 = (-x).exp_m1();
+            (1.0 + em1, 1.0 + em1 / x)
+        };
+        Self {
+            dt_s,
+            decay,
+            ramp,
+            free_decay: (-g_inf * x).exp(),
+        }
+    }
+}
+
+/// A silicone phantom under a rigid spherical indenter: call [`Phantom::step`] once per sensor
+/// sample with the sample time and the probe position.
+///
+/// Time `t_s` is seconds since a caller-chosen epoch and should be non-decreasing. A time that
+/// is not later than the previous one (or is not finite) advances nothing: the force is
+/// re-evaluated at the new position with the material history frozen.
+#[derive(Debug, Clone)]
+pub struct Phantom {
+    config: PhantomConfig,
+    law: ContactLaw,
+    /// g: relaxing fraction.
+    g: f64,
+    /// 1 − g.
+    g_inf: f64,
+    tau_s: f64,
+    mu: f64,
+    coeffs: StepCoefficients,
+    last_t_s: Option<f64>,
+    /// Maxwell-arm internal variable, N (the relaxed part of the elastic force history).
+    internal_n: f64,
+    /// Effective elastic input at the end of the last step, N.
+    input_n: f64,
+    last_xy_mm: Option<(f64, f64)>,
+    /// Tangential spring deflection, mm.
+    shear_mm: (f64, f64),
+    wrench: ContactWrench,
+}
+
+impl Phantom {
+    /// A phantom at rest (undeformed, no contact).
+    ///
+    /// # Errors
+    /// Any field of `config` outside its range (see [`PhantomConfig::validate`]).
+    pub fn new(config: PhantomConfig) -> Result<Self, PhantomConfigError> {
+        config.validate()?;
+        let law = ContactLaw::new(&config);
+        let g = config.viscoelastic.relaxation_fraction;
+        let tau_s = config.viscoelastic.relaxation_time_s;
+        Ok(Self {
+            law,
+            g,
+            g_inf: 1.0 - g,
+            tau_s,
+            mu: config.friction.coefficient,
+            coeffs: StepCoefficients::new(0.0, tau_s, 1.0 - g),
+            last_t_s: None,
+            internal_n: 0.0,
+            input_n: 0.0,
+            last_xy_mm: None,
+            shear_mm: (0.0, 0.0),
+            wrench: ContactWrench::default(),
+            config,
+        })
+    }
+
+    /// The configuration this phantom was built from.
+    #[must_use]
+    pub fn config(&self) -> &PhantomConfig {
+        &self.config
+    }
+
+    /// Where the undeformed surface is (pure description).
+    #[must_use]
+    pub fn geometry(&self) -> PhantomGeometry {
+        self.config.geometry()
+    }
+
+    /// Height of the undeformed surface above the base plane (phantom frame), mm.
+    #[must_use]
+    pub fn surface_z_mm(&self) -> f64 {
+        self.config.surface_z_mm()
+    }
+
+    /// Back to rest: undeformed, no history, no contact.
+    pub fn reset(&mut self) {
+        self.last_t_s = None;
+        self.internal_n = 0.0;
+        self.input_n = 0.0;
+        self.last_xy_mm = None;
+        self.shear_mm = (0.0, 0.0);
+        self.wrench = ContactWrench::default();
+    }
+
+    /// Whether the last step ended in contact (normal force > 0).
+    #[must_use]
+    pub fn in_contact(&self) -> bool {
+        self.wrench.fz_n > 0.0
+    }
+
+    /// The wrench returned by the last step.
+    #[must_use]
+    pub fn last_wrench(&self) -> ContactWrench {
+        self.wrench
+    }
+
+    /// Instantaneous (unrelaxed) elastic normal force at `probe`, N: the response of a
+    /// phantom at rest to a step indentation. Pure; no state is touched.
+    #[must_use]
+    pub fn elastic_force_n(&self, probe: ProbePosition) -> f64 {
+        self.law
+            .evaluate(probe.x_mm, probe.y_mm, probe.depth_mm)
+            .force_n
+    }
+
+    /// Fully relaxed normal force at `probe` after an indefinitely long hold, N (pure).
+    #[must_use]
+    pub fn relaxed_force_n(&self, probe: ProbePosition) -> f64 {
+        self.g_inf * self.elastic_force_n(probe)
+    }
+
+    /// Advances the material to time `t_s` with the probe at `probe` and returns the force of
+    /// the tissue on the indenter. O(1) per call (plus one term per inclusion); no allocation.
+    pub fn step(&mut self, t_s: f64, probe: ProbePosition) -> ContactWrench {
+        let dt_s = match self.last_t_s {
+            Some(t0) if t_s.is_finite() && t_s > t0 => t_s - t0,
+            _ => 0.0,
+        };
+        if t_s.is_finite() && self.last_t_s.is_none_or(|t0| t_s > t0) {
+            self.last_t_s = Some(t_s);
+        }
+        // Far-away finite positions behave like ±1e9 mm, which keeps every difference below
+        // finite; a non-finite coordinate stays NaN and means no contact.
+        let probe = ProbePosition {
+            x_mm: limit_position(probe.x_mm),
+            y_mm: limit_position(probe.y_mm),
+            depth_mm: probe.depth_mm,
+        };
+        let contact = self.law.evaluate(probe.x_mm, probe.y_mm, probe.depth_mm);
+        let fz_n = self.normal_force(dt_s, contact.force_n);
+        let (fx_n, fy_n) = self.tangential(probe, &contact, fz_n);
+        self.wrench = ContactWrench { fx_n, fy_n, fz_n };
+        self.wrench
+    }
+
+    /// SLS in force space with unilateral contact (`docs/physics.md` §4).
+    #[inline]
+    fn normal_force(&mut self, dt_s: f64, elastic_n: f64) -> f64 {
+        if self.g <= 0.0 {
+            self.input_n = elastic_n;
+            return elastic_n;
+        }
+        let scale = self.coeffs.dt_s.max(1e-300);
+        if (dt_s - self.coeffs.dt_s).abs() > 1e-9 * scale {
+            self.coeffs = StepCoefficients::new(dt_s, self.tau_s, self.g_inf);
+        }
+        let c = self.coeffs;
+        let u0 = self.input_n;
+        // Exact update of dq/dt = (u − q)/τ for u linear over the step (Lee–Radok while loading).
+        let q_contact =
+            c.decay * self.internal_n + (1.0 - c.decay) * u0 + (elastic_n - u0) * c.ramp;
+        let f_contact = elastic_n - self.g * q_contact;
+        if f_contact >= 0.0 {
+            self.internal_n = q_contact;
+            self.input_n = elastic_n;
+            f_contact
+        } else {
+            // The surface recovers more slowly than the probe retracts: contact is lost and
+            // the dent creeps back under zero load.
+            self.internal_n *= c.free_decay;
+            let dent_n = self.g * self.internal_n;
+            self.input_n = elastic_n.max(dent_n);
+            (elastic_n - dent_n).max(0.0)
+        }
+    }
+
+    /// Mindlin shear spring limited by Coulomb friction (`docs/physics.md` §5).
+    #[inline]
+    fn tangential(
+        &mut self,
+        probe: ProbePosition,
+        contact: &ElasticContact,
+        fz_n: f64,
+    ) -> (f64, f64) {
+        let finite_xy = probe.x_mm.is_finite() && probe.y_mm.is_finite();
+        let previous = self.last_xy_mm;
+        if finite_xy {
+            self.last_xy_mm = Some((probe.x_mm, probe.y_mm));
+        }
+        if fz_n <= 0.0 || !finite_xy {
+            self.shear_mm = (0.0, 0.0);
+            return (0.0, 0.0);
+        }
+        if let Some((x0, y0)) = previous {
+            self.shear_mm.0 += probe.x_mm - x0;
+            self.shear_mm.1 += probe.y_mm - y0;
+        }
+        let k = self.law.shear_stiffness_n_per_mm(contact);
+        let mut fx = -k * self.shear_mm.0;
+        let mut fy = -k * self.shear_mm.1;
+        let limit = self.mu * fz_n;
+        let magnitude = fx.hypot(fy);
+        if magnitude > limit {
+            // Slip: the stuck point follows so that the force sits on the friction cone.
+            let s = if magnitude > 0.0 {
+                limit / magnitude
+            } else {
+                0.0
+            };
+            fx *= s;
+            fy *= s;
+            self.shear_mm.0 *= s;
+            self.shear_mm.1 *= s;
+        }
+        (fx, fy)
+    }
+}

@@ -1,0 +1,290 @@
+//! The device side of the glue: turning session requests into Fanuc link calls, and Fanuc and Net F/T
+//! link events into session inputs. Written once; the virtual-time world and the real-time runner both
+//! drive the same pure link state machines through it.
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use adapters::fanuc::link::{
+    Event as FanucEvent, Fault as FanucFault, Link as FanucLink, MoveError,
+};
+use adapters::fanuc::wire::{Pose, Termination};
+use adapters::netft::link::{Fault as NetftFault, LinkEvent as NetftEvent, Order, Sample};
+use serde::Serialize;
+
+use crate::frames::{Wpr, Wrench};
+use crate::session::{RobotRequest, Session};
+
+/// Most link-seq ↔ controller-seq pairs remembered (moves are issued one or two at a time).
+const SEQ_MAP_MAX: usize = 64;
+/// Most requests held while the link arms or waits for status.
+const QUEUED_MAX: usize = 8;
+
+/// Something the glue noticed that is not a session input (for the recording and diagnostics).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GlueNote {
+    /// A Net F/T condition that does not end the trial (a malformed datagram, a stall of the
+    /// device counter, an unexpected restart, a latched threshold).
+    SensorWarning {
+        /// What.
+        what: String,
+    },
+    /// A Fanuc link event that does not end the trial.
+    RobotInfo {
+        /// What.
+        what: String,
+    },
+}
+
+/// The Fanuc half of the glue. See the module docs.
+#[derive(Debug, Default)]
+pub struct FanucBridge {
+    seq_map: VecDeque<(i32, u32)>,
+    queued: VecDeque<RobotRequest>,
+    last_state_seq: Option<i32>,
+    notes: VecDeque<GlueNote>,
+}
+
+fn pose_of(target_mm: [f64; 3], wpr: Wpr) -> Pose {
+    // The wire carries f32: 0.25 mm steps survive exactly near the workspace's few-hundred-mm values
+    // to within 3e-5 mm.
+    Pose::new(
+        target_mm[0] as f32,
+        target_mm[1] as f32,
+        target_mm[2] as f32,
+        wpr.w_deg as f32,
+        wpr.p_deg as f32,
+        wpr.r_deg as f32,
+    )
+}
+
+fn position_of(pose: &Pose) -> ([f64; 3], Wpr) {
+    (
+        [
+            f64::from(pose.x_mm),
+            f64::from(pose.y_mm),
+            f64::from(pose.z_mm),
+        ],
+        Wpr {
+            w_deg: f64::from(pose.w_deg),
+            p_deg: f64::from(pose.p_deg),
+            r_deg: f64::from(pose.r_deg),
+        },
+    )
+}
+
+impl FanucBridge {
+    /// A bridge; call [`FanucBridge::start`] before the first request.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Arms the link (sends RESET). Moves wait until the robot answers.
+    pub fn start(&mut self, now: Duration, link: &mut FanucLink) {
+        let _ = link.arm(now);
+    }
+
+    /// Notes gathered so far.
+    pub fn poll_note(&mut self) -> Option<GlueNote> {
+        self.notes.pop_front()
+    }
+
+    fn controller_seq(&self, link_seq: i32) -> Option<u32> {
+        self.seq_map
+            .iter()
+            .find(|(l, _)| *l == link_seq)
+            .map(|(_, c)| *c)
+    }
+
+    /// Carries out one session request.
+    pub fn request(
+        &mut self,
+        now: Duration,
+        link: &mut FanucLink,
+        session: &mut Session,
+        request: RobotRequest,
+    ) {
+        match request {
+            RobotRequest::Stop => {
+                // The link latches StopRequested; the next move re-arms it first.
+                self.queued.clear();
+                link.stop(now);
+            }
+            RobotRequest::Move { .. } => {
+                if self.queued.is_empty() {
+                    self.try_send(now, link, session, request);
+                } else if self.queued.len() < QUEUED_MAX {
+                    self.queued.push_back(request);
+                }
+            }
+        }
+    }
+
+    /// Tries to send a move now; queues it when the link is not ready yet.
+    fn try_send(
+        &mut self,
+        now: Duration,
+        link: &mut FanucLink,
+        session: &mut Session,
+        request: RobotRequest,
+    ) -> bool {
+        let RobotRequest::Move {
+            seq,
+            target_mm,
+            wpr,
+            speed_mm_s,
+            ..
+        } = request
+        else {
+            return true;
+        };
+        match link.send_move(
+            now,
+            pose_of(target_mm, wpr),
+            speed_mm_s as f32,
+            Termination::Fine,
+        ) {
+            Ok(link_seq) => {
+                if self.seq_map.len() >= SEQ_MAP_MAX {
+                    self.seq_map.pop_front();
+                }
+                self.seq_map.push_back((link_seq, seq));
+                true
+            }
+            Err(MoveError::Latched(FanucFault::StopRequested)) | Err(MoveError::NotArmed) => {
+                let _ = link.arm(now);
+                self.queue_front(request);
+                false
+            }
+            Err(MoveError::StatusStale { .. } | MoveError::Busy { .. } | MoveError::NoPose) => {
+                self.queue_front(request);
+                false
+            }
+            Err(MoveError::Envelope(e)) => {
+                session.on_move_rejected(now, seq, format!("adapter envelope: {e}"));
+                true
+            }
+            Err(e) => {
+                session.on_robot_fault(now, format!("robot link: {e}"));
+                true
+            }
+        }
+    }
+
+    fn queue_front(&mut self, request: RobotRequest) {
+        if self.queued.len() < QUEUED_MAX {
+            self.queued.push_front(request);
+        }
+    }
+
+    /// Forwards every pending link event and any new robot state to the session, then retries the
+    /// queued requests. Call after every `handle_bytes` / `handle_timeout` of the link.
+    pub fn pump(&mut self, now: Duration, link: &mut FanucLink, session: &mut Session) {
+        if let Some((_, state)) = link.latest_state() {
+            if self.last_state_seq != Some(state.seq) {
+                self.last_state_seq = Some(state.seq);
+                let (position_mm, wpr) = position_of(&state.pose);
+                session.on_robot_state(now, position_mm, wpr, state.in_motion);
+            }
+        }
+        while let Some(event) = link.poll_event() {
+            match event {
+                FanucEvent::Armed => self.notes.push_back(GlueNote::RobotInfo {
+                    what: "armed".into(),
+                }),
+                FanucEvent::MoveAccepted { seq } => {
+                    if let Some(c) = self.controller_seq(seq) {
+                        session.on_move_accepted(now, c);
+                    }
+                }
+                FanucEvent::MoveDone { seq, pose } => {
+                    if let Some(pose) = pose.filter(Pose::is_finite) {
+                        let (position_mm, wpr) = position_of(&pose);
+                        session.on_robot_state(now, position_mm, wpr, false);
+                    }
+                    if let Some(c) = self.controller_seq(seq) {
+                        session.on_move_done(now, c);
+                    }
+                }
+                FanucEvent::Latched(FanucFault::StopRequested) => {}
+                FanucEvent::Latched(FanucFault::MoveRejected {
+                    seq,
+                    reason,
+                    alarm_code,
+                }) => {
+                    let why = format!("robot rejected move: {reason:?} (alarm {alarm_code})");
+                    match self.controller_seq(seq) {
+                        Some(c) => session.on_move_rejected(now, c, why),
+                        None => session.on_robot_fault(now, why),
+                    }
+                }
+                FanucEvent::Latched(FanucFault::Envelope(_)) => {
+                    // Already answered as a rejection by `try_send`.
+                }
+                FanucEvent::Latched(fault) => {
+                    session.on_robot_fault(now, format!("robot link: {fault}"))
+                }
+                FanucEvent::ArmRefused { alarm_code } => {
+                    self.queued.clear();
+                    session
+                        .on_robot_fault(now, format!("robot refused re-arm (alarm {alarm_code})"));
+                }
+                other => self.notes.push_back(GlueNote::RobotInfo {
+                    what: format!("{other:?}"),
+                }),
+            }
+        }
+        while let Some(request) = self.queued.pop_front() {
+            if !self.try_send(now, link, session, request) {
+                break;
+            }
+        }
+    }
+}
+
+/// Forwards one Net F/T link event to the session. Returns the sample (for the recording) and any
+/// note.
+pub fn netft_event(
+    now: Duration,
+    session: &mut Session,
+    event: NetftEvent,
+) -> (Option<(Sample, f64)>, Option<GlueNote>) {
+    match event {
+        NetftEvent::Sample(sample) => {
+            if sample.order != Order::InOrder {
+                // A late record is counted by the link; the controller only takes news.
+                return (None, None);
+            }
+            let w = sample.wrench;
+            let wrench = Wrench {
+                force_n: [w[0], w[1], w[2]],
+                torque_nm: [w[3], w[4], w[5]],
+            };
+            let normal_force_n = session.on_force(now, sample.received_at, wrench);
+            (Some((sample, normal_force_n)), None)
+        }
+        NetftEvent::Fault(fault) => match fault {
+            NetftFault::Saturation { .. }
+            | NetftFault::DeviceError { .. }
+            | NetftFault::Stale { .. }
+            | NetftFault::Disconnected { .. }
+            | NetftFault::Reboot { .. } => {
+                session.on_sensor_fault(now, format!("net f/t: {fault:?}"));
+                (None, None)
+            }
+            other => (
+                None,
+                Some(GlueNote::SensorWarning {
+                    what: format!("{other:?}"),
+                }),
+            ),
+        },
+        other => (
+            None,
+            Some(GlueNote::SensorWarning {
+                what: format!("{other:?}"),
+            }),
+        ),
+    }
+}
