@@ -181,12 +181,12 @@ impl FanucBridge {
     /// Forwards every pending link event and any new robot state to the session, then retries the
     /// queued requests. Call after every `handle_bytes` / `handle_timeout` of the link.
     pub fn pump(&mut self, now: Duration, link: &mut FanucLink, session: &mut Session) {
-        if let Some((_, state)) = link.latest_state() {
-            if self.last_state_seq != Some(state.seq) {
-                self.last_state_seq = Some(state.seq);
-                let (position_mm, wpr) = position_of(&state.pose);
-                session.on_robot_state(now, position_mm, wpr, state.in_motion);
-            }
+        if let Some((_, state)) = link.latest_state()
+            && self.last_state_seq != Some(state.seq)
+        {
+            self.last_state_seq = Some(state.seq);
+            let (position_mm, wpr) = position_of(&state.pose);
+            session.on_robot_state(now, position_mm, wpr, state.in_motion);
         }
         while let Some(event) = link.poll_event() {
             match event {
