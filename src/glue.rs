@@ -19,6 +19,8 @@ use crate::session::{RobotRequest, Session};
 const SEQ_MAP_MAX: usize = 64;
 /// Most requests held while the link arms or waits for status.
 const QUEUED_MAX: usize = 8;
+/// Most notes held between drains.
+const NOTES_MAX: usize = 1024;
 
 /// Something the glue noticed that is not a session input (for the recording and diagnostics).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -34,6 +36,15 @@ pub enum GlueNote {
     RobotInfo {
         /// What.
         what: String,
+    },
+    /// A new robot state was forwarded to the session.
+    RobotState {
+        /// Tool position, user frame, millimetres.
+        position_mm: [f64; 3],
+        /// Tool orientation.
+        wpr: Wpr,
+        /// Whether the robot reports motion.
+        in_motion: bool,
     },
 }
 
@@ -85,9 +96,16 @@ impl FanucBridge {
         let _ = link.arm(now);
     }
 
-    /// Notes gathered so far.
+    /// Notes gathered so far (robot states and informational events). Drain after every
+    /// [`FanucBridge::pump`]; at most a bounded number are kept.
     pub fn poll_note(&mut self) -> Option<GlueNote> {
         self.notes.pop_front()
+    }
+
+    fn note(&mut self, note: GlueNote) {
+        if self.notes.len() < NOTES_MAX {
+            self.notes.push_back(note);
+        }
     }
 
     fn controller_seq(&self, link_seq: i32) -> Option<u32> {
@@ -187,10 +205,15 @@ impl FanucBridge {
             self.last_state_seq = Some(state.seq);
             let (position_mm, wpr) = position_of(&state.pose);
             session.on_robot_state(now, position_mm, wpr, state.in_motion);
+            self.note(GlueNote::RobotState {
+                position_mm,
+                wpr,
+                in_motion: state.in_motion,
+            });
         }
         while let Some(event) = link.poll_event() {
             match event {
-                FanucEvent::Armed => self.notes.push_back(GlueNote::RobotInfo {
+                FanucEvent::Armed => self.note(GlueNote::RobotInfo {
                     what: "armed".into(),
                 }),
                 FanucEvent::MoveAccepted { seq } => {
@@ -230,7 +253,7 @@ impl FanucBridge {
                     session
                         .on_robot_fault(now, format!("robot refused re-arm (alarm {alarm_code})"));
                 }
-                other => self.notes.push_back(GlueNote::RobotInfo {
+                other => self.note(GlueNote::RobotInfo {
                     what: format!("{other:?}"),
                 }),
             }

@@ -16,4 +16,5 @@ pub mod recording;
 pub mod safety;
 pub mod session;
 pub mod stats;
+pub mod trace;
 pub mod world;

@@ -22,6 +22,9 @@ use foxglove::messages::{
 use foxglove::{Channel, Context, McapCompression, McapWriteOptions, McapWriterHandle};
 use serde::Serialize;
 
+use crate::session::{RobotRequest, SessionEvent};
+use crate::trace::{TraceItem, TraceSink};
+
 /// Topic names, stable: tools and the replay command depend on them.
 pub mod topics {
     /// Force samples.
@@ -248,6 +251,7 @@ pub struct Recorder {
     pose: Channel<PoseInFrame>,
     raw: [Channel<RawBytesRecord>; 4],
     messages: u64,
+    first_error: Option<RecordingError>,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -336,6 +340,7 @@ impl Recorder {
             files,
             options,
             messages: 0,
+            first_error: None,
         })
     }
 
@@ -494,8 +499,12 @@ impl Recorder {
         Ok(())
     }
 
-    /// Closes the files properly (MCAP summary and footer written) and stops the live view.
+    /// Closes the files properly (MCAP summary and footer written) and stops the live view. Reports
+    /// the first write error met while recording through [`TraceSink`], if any.
     pub fn finish(mut self) -> Result<RecordingFiles, RecordingError> {
+        if let Some(e) = self.first_error.take() {
+            return Err(e);
+        }
         self.csv.flush().map_err(io_err(&self.files.csv))?;
         if let Some(mcap) = self.mcap.take() {
             mcap.close().map_err(|e| RecordingError::Foxglove {
@@ -508,6 +517,126 @@ impl Recorder {
         }
         let _ = &self.context;
         Ok(self.files.clone())
+    }
+}
+
+impl TraceSink for Recorder {
+    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
+        match item {
+            TraceItem::Force {
+                sample,
+                normal_force_n,
+            } => {
+                let w = sample.wrench;
+                self.force(
+                    t,
+                    &ForceRecord {
+                        fx_n: w[0],
+                        fy_n: w[1],
+                        fz_n: w[2],
+                        tx_nm: w[3],
+                        ty_nm: w[4],
+                        tz_nm: w[5],
+                        normal_force_n,
+                        rdt_sequence: sample.rdt_sequence,
+                        ft_sequence: sample.ft_sequence,
+                        status: sample.status.0,
+                    },
+                );
+            }
+            TraceItem::RobotState {
+                position_mm,
+                wpr,
+                in_motion,
+            } => {
+                self.robot_state(
+                    t,
+                    &RobotStateRecord {
+                        x_mm: position_mm[0],
+                        y_mm: position_mm[1],
+                        z_mm: position_mm[2],
+                        w_deg: wpr.w_deg,
+                        p_deg: wpr.p_deg,
+                        r_deg: wpr.r_deg,
+                        in_motion,
+                    },
+                );
+            }
+            TraceItem::Request(request) => {
+                let record = match request {
+                    RobotRequest::Move {
+                        seq,
+                        target_mm,
+                        speed_mm_s,
+                        kind,
+                        ..
+                    } => CommandRecord {
+                        seq: *seq,
+                        kind: format!("{kind:?}").to_lowercase(),
+                        x_mm: target_mm[0],
+                        y_mm: target_mm[1],
+                        z_mm: target_mm[2],
+                        speed_mm_s: *speed_mm_s,
+                    },
+                    RobotRequest::Stop => CommandRecord {
+                        seq: 0,
+                        kind: "stop".into(),
+                        x_mm: f64::NAN,
+                        y_mm: f64::NAN,
+                        z_mm: f64::NAN,
+                        speed_mm_s: 0.0,
+                    },
+                };
+                self.command(t, &record);
+            }
+            TraceItem::Event(event) => {
+                if let SessionEvent::Controller(controller::Event::Iteration(r)) = event {
+                    let row = IterationRow {
+                        iteration: r.iteration,
+                        t_s: t.as_secs_f64(),
+                        depth_mm: r.depth_mm,
+                        lateral_mm: r.lateral_mm,
+                        force_n: r.force_n,
+                        predicted_force_n: r.predicted_force_n,
+                        stiffness_kpa: r.stiffness_kpa.unwrap_or(f64::NAN),
+                        steps: r.steps_in_iteration,
+                        reached_tolerance: r.reached_tolerance,
+                    };
+                    if let Err(e) = self.iteration(t, &row) {
+                        self.first_error.get_or_insert(e);
+                    }
+                }
+                let kind = match event {
+                    SessionEvent::Tared { .. } => "tared".to_owned(),
+                    SessionEvent::SafetyViolation { .. } => "safety_violation".to_owned(),
+                    SessionEvent::Controller(e) => controller_event_kind(e).to_owned(),
+                };
+                self.event(t, &kind, event);
+            }
+            TraceItem::Note(note) => self.diagnostics(t, "note", note),
+            TraceItem::Raw { link, bytes } => self.raw(t, link, bytes),
+            TraceItem::Finished(outcome) => {
+                self.event(t, "finished", outcome);
+                if let Err(e) = self.flush() {
+                    self.first_error.get_or_insert(e);
+                }
+            }
+        }
+    }
+}
+
+/// A short, stable name for a controller event (the `kind` of its MCAP record).
+pub fn controller_event_kind(event: &controller::Event) -> &'static str {
+    match event {
+        controller::Event::PhaseChanged { .. } => "phase_changed",
+        controller::Event::ContactFound { .. } => "contact_found",
+        controller::Event::Seed { .. } => "seed",
+        controller::Event::Iteration(_) => "iteration",
+        controller::Event::ThresholdReached { .. } => "threshold_reached",
+        controller::Event::StaticResult { .. } => "static_result",
+        controller::Event::Ending { .. } => "ending",
+        controller::Event::Warning { .. } => "warning",
+        _ => "other",
     }
 }
 
