@@ -10,6 +10,7 @@
 //! printed seed; the runner differs from it only in IO and clock.
 
 pub mod figures;
+pub mod geometry;
 pub mod glue;
 pub mod frames;
 pub mod recording;

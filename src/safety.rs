@@ -329,6 +329,11 @@ impl SafetyMonitor {
         self.moving = self.armed_at.is_some() && self.latched.is_none();
     }
 
+    /// The autonomous loop ended (the trial is ending): stop the overrun watch, keep the rest.
+    pub fn end_iterations(&mut self) {
+        self.moving = false;
+    }
+
     /// Stops the staleness and overrun watch (a trial finished normally).
     pub fn disarm(&mut self) {
         self.armed_at = None;

@@ -485,8 +485,10 @@ impl Session {
                 }
                 Output::Command(_) => {}
                 Output::Event(event) => {
-                    if matches!(event, Event::Iteration(_)) {
-                        self.monitor.observe_iteration(now);
+                    match event {
+                        Event::Iteration(_) => self.monitor.observe_iteration(now),
+                        Event::Ending { .. } => self.monitor.end_iterations(),
+                        _ => {}
                     }
                     self.push(SessionOutput::Event(SessionEvent::Controller(event)));
                 }

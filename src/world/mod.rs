@@ -1,4 +1,780 @@
-//! The seeded virtual-time world: controller, codecs, link state machines and device models in one
-//! thread, with a network emulator on every link.
+//! The seeded virtual-time world: the controller (inside a [`Session`]), the adapters' pure link
+//! state machines, the real wire bytes, the device models and the tissue phantom, all in one thread.
+//!
+//! - **Virtual clock.** Time is a [`Duration`] since the world's epoch. The loop asks every part
+//!   for its next deadline, jumps to the earliest, and lets each part act. Nothing sleeps.
+//! - **One seed.** Every random choice — network impairments, device faults, sensor noise, robot
+//!   repeatability — is drawn from generators seeded from [`WorldConfig::seed`] (a different
+//!   derived seed per part). The same seed gives the same trace, bit for bit ([`WorldReport::trace_hash`]).
+//! - **The real codecs run in the loop.** The Fanuc link and the robot model exchange simple_message
+//!   bytes; the Net F/T link and box exchange RDT datagrams; each direction of each link passes a
+//!   seeded network emulator ([`netem`]). No sockets and no tokio here.
+//! - **The same glue as the real-time runner**: [`Session`] and [`FanucBridge`] / [`netft_event`].
+//! - **Faults** are one options struct, [`FaultOptions`], over both links and both devices.
 
 pub mod netem;
+pub mod tissue;
+
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
+use std::time::Duration;
+
+use adapters::fanuc::link::{Link as FanucLink, LinkConfig as FanucLinkConfig, Port};
+use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
+use controller::Mode;
+use mock_hw::netft::{FaultOptions as NetftFaults, NetFtBox, NetFtOptions};
+use mock_hw::phantom::{Phantom, PhantomConfig, PhantomConfigError, Preset};
+use mock_hw::robot::{FaultKnobs, Output as RobotOutput, RobotConfig, RobotModel};
+use serde::{Deserialize, Serialize};
+
+use crate::frames::{Wpr, Wrench};
+use crate::geometry::CellGeometry;
+use crate::glue::{FanucBridge, netft_event};
+use crate::recording::RawLink;
+use crate::session::{Session, SessionConfig, SessionError, SessionOutcome, SessionOutput};
+use crate::trace::{TraceItem, TraceSink};
+use netem::{LinkKind, Netem, NetemConfig, NetemConfigError};
+use tissue::{ProbePose, TissueSource};
+
+/// The environment variable that fixes the seed of a simulated run.
+pub const SEED_ENV: &str = "PALPATE_SEED";
+
+/// Most loop steps a run may take before it is declared stuck (bounded loops).
+const STEPS_MAX: u64 = 200_000_000;
+
+/// The seed from `PALPATE_SEED` if set and valid, else `fallback`.
+pub fn seed_from_env(fallback: u64) -> Result<u64, WorldError> {
+    match std::env::var(SEED_ENV) {
+        Ok(text) => text
+            .trim()
+            .parse()
+            .map_err(|_| WorldError::SeedEnv { value: text }),
+        Err(_) => Ok(fallback),
+    }
+}
+
+/// Faults to inject, over both links and both devices. The default injects nothing.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FaultOptions {
+    /// The network between the PC and the Net F/T box, box → PC.
+    pub sensor_link: NetemConfig,
+    /// The network between the PC and the Net F/T box, PC → box.
+    pub sensor_link_up: NetemConfig,
+    /// The network between the PC and the robot, robot → PC (both ports).
+    pub robot_link: NetemConfig,
+    /// The network between the PC and the robot, PC → robot.
+    pub robot_link_up: NetemConfig,
+    /// The Net F/T box's own fault knobs (drop, truncate, duplicate, reorder, stall, reboot, forced
+    /// status bits, closed port). Its seed is replaced by one derived from the world's seed.
+    pub netft: NetftFaults,
+    /// The robot emulator's fault knobs (drop connection, reply delay/drop, reply-before-execution,
+    /// split segments, state stall, alarm mid-move). Its seed is replaced likewise.
+    pub robot: FaultKnobs,
+    /// Raise this robot alarm code at this time (seconds): an alarm mid-trial.
+    pub robot_alarm_at_s: Option<(f64, i32)>,
+    /// Press the e-stop at this time (seconds).
+    pub estop_at_s: Option<f64>,
+    /// From this time (seconds), push the probe with this extra force (user frame, newtons): a
+    /// collision; 30 N along z saturates the Nano17.
+    pub extra_force_at_s: Option<(f64, [f64; 3])>,
+}
+
+
+/// Everything a world run needs. The default is the paper's protocol on `nodule-12` in the emulated
+/// cell, fault-free.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WorldConfig {
+    /// The one seed.
+    pub seed: u64,
+    /// The phantom location.
+    pub preset: Preset,
+    /// A full phantom description instead of the preset, if set.
+    pub phantom: Option<PhantomConfig>,
+    /// The cell: site, box, floor. Applied to the session, the adapter and the robot model.
+    pub geometry: CellGeometry,
+    /// True height of the phantom's surface minus the nominal one, millimetres (the controller must
+    /// find the surface; the floor is derived from the nominal height).
+    pub surface_offset_mm: f64,
+    /// The session (controller, safety monitor, mounting, tare). Its geometry is overwritten from
+    /// `geometry`.
+    pub session: SessionConfig,
+    /// The robot emulator. Its envelope, home and seed are derived from `geometry` and `seed`.
+    pub robot: RobotConfig,
+    /// The PC-side Fanuc link. Its envelope is derived from `geometry`.
+    pub fanuc_link: FanucLinkConfig,
+    /// Net F/T output rate, Hz (the box rounds it as a real one does).
+    pub sensor_rate_hz: u32,
+    /// Net F/T records per datagram (1 = real-time mode).
+    pub sensor_records_per_datagram: u32,
+    /// Sensor noise, newtons (1/320 N is the SI-12-0.12 resolution).
+    pub sensor_noise_n: f64,
+    /// The gauge's zero offset, removed by the session's tare.
+    pub gauge_offset: Wrench,
+    /// One-way network delay on both links, milliseconds (added to the fault settings).
+    pub link_delay_ms: f64,
+    /// Faults to inject.
+    pub faults: FaultOptions,
+    /// Simulated time after which the run is cut off, seconds.
+    pub max_sim_s: f64,
+    /// Report raw link bytes to the sink (needed for replay; costs time).
+    pub record_raw: bool,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            preset: Preset::Nodule12,
+            phantom: None,
+            geometry: CellGeometry::default(),
+            surface_offset_mm: 0.0,
+            session: SessionConfig::default(),
+            robot: RobotConfig::default(),
+            fanuc_link: FanucLinkConfig::default(),
+            sensor_rate_hz: 1000,
+            sensor_records_per_datagram: 1,
+            sensor_noise_n: 1.0 / 320.0,
+            gauge_offset: Wrench {
+                force_n: [0.12, -0.08, 0.25],
+                torque_nm: [0.0004, -0.0002, 0.0001],
+            },
+            link_delay_ms: 0.2,
+            faults: FaultOptions::default(),
+            max_sim_s: 600.0,
+            record_raw: false,
+        }
+    }
+}
+
+/// Why a world could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WorldError {
+    /// The session refused its configuration.
+    #[error("world: {0}")]
+    Session(#[from] SessionError),
+    /// The phantom refused its configuration.
+    #[error("world: phantom: {0}")]
+    Phantom(#[from] PhantomConfigError),
+    /// A network emulator refused its configuration.
+    #[error("world: faults.{link}: {error}")]
+    Netem {
+        /// Which link.
+        link: &'static str,
+        /// The error.
+        error: NetemConfigError,
+    },
+    /// A scalar setting is out of range.
+    #[error("world: `{field}` = {value} is outside the allowed range {allowed}")]
+    OutOfRange {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+    /// `PALPATE_SEED` is not a number.
+    #[error("world: {SEED_ENV}={value:?} is not an unsigned 64-bit integer")]
+    SeedEnv {
+        /// The value.
+        value: String,
+    },
+}
+
+/// How a world run went.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WorldReport {
+    /// The seed.
+    pub seed: u64,
+    /// The session's outcome; `None` when the run was cut off at `max_sim_s` or got stuck.
+    pub outcome: Option<SessionOutcome>,
+    /// Simulated time at the end, seconds.
+    pub sim_s: f64,
+    /// Loop steps taken.
+    pub steps: u64,
+    /// FNV-1a hash of the full trace (every item the sink received, serialised): equal hashes mean
+    /// equal runs.
+    pub trace_hash: u64,
+    /// Trace items.
+    pub trace_items: u64,
+    /// The deepest true penetration below the phantom's undeformed surface, millimetres.
+    pub true_max_depth_mm: f64,
+    /// The lowest z the robot model ever reached, millimetres.
+    pub robot_min_z_mm: f64,
+    /// Net F/T link counters at the end.
+    pub netft_counters: adapters::netft::link::LinkCounters,
+    /// What each network emulator did: sensor down, sensor up, robot down, robot up.
+    pub netem: [netem::NetemStats; 4],
+    /// What the Net F/T box injected.
+    pub netft_injected: mock_hw::netft::Injected,
+}
+
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    fn update(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 ^= u64::from(*b);
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+}
+
+impl std::io::Write for Fnv {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.update(buf);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// A sink that hashes every item and forwards it.
+struct Hashing<'a> {
+    inner: &'a mut dyn TraceSink,
+    hash: Fnv,
+    items: u64,
+}
+
+impl TraceSink for Hashing<'_> {
+    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
+        self.items += 1;
+        self.hash.update(&t.as_nanos().to_le_bytes());
+        match item {
+            // Hashing the hot items field by field keeps a 1 kHz run fast.
+            TraceItem::Force {
+                sample,
+                normal_force_n,
+            } => {
+                self.hash.update(&sample.rdt_sequence.to_le_bytes());
+                for v in sample.wrench {
+                    self.hash.update(&v.to_bits().to_le_bytes());
+                }
+                self.hash.update(&normal_force_n.to_bits().to_le_bytes());
+            }
+            TraceItem::Raw { link, bytes } => {
+                self.hash.update(link.topic().as_bytes());
+                self.hash.update(bytes);
+            }
+            other => {
+                let _ = serde_json::to_writer(&mut self.hash, &other.line());
+            }
+        }
+        self.inner.record(t, item);
+    }
+}
+
+/// A seed for part `part`, derived from the world's seed (SplitMix64).
+fn derive_seed(seed: u64, part: u64) -> u64 {
+    let mut z = seed.wrapping_add(part.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+const PC_ADDR: SocketAddr =
+    SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::new(192, 168, 1, 10), 49_200));
+
+/// One simulated trial. Build with [`World::new`], run with [`World::run`].
+pub struct World {
+    config: WorldConfig,
+    now: Duration,
+    session: Session,
+    bridge: FanucBridge,
+    fanuc: FanucLink,
+    robot: RobotModel,
+    netft: NetftLink,
+    netft_box: NetFtBox<TissueSource>,
+    /// Box → PC, PC → box, robot → PC (per port), PC → robot.
+    sensor_down: Netem,
+    sensor_up: Netem,
+    robot_down: [Netem; 2],
+    robot_up: Netem,
+    robot_min_z_mm: f64,
+    alarm_at: Option<(Duration, i32)>,
+    estop_at: Option<Duration>,
+}
+
+impl std::fmt::Debug for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("World")
+            .field("seed", &self.config.seed)
+            .field("now", &self.now)
+            .finish_non_exhaustive()
+    }
+}
+
+fn seconds(field: &'static str, value: f64) -> Result<Duration, WorldError> {
+    if value.is_finite() && (0.0..=86_400.0).contains(&value) {
+        Ok(Duration::from_secs_f64(value))
+    } else {
+        Err(WorldError::OutOfRange {
+            field,
+            value,
+            allowed: "0 to 86400 s",
+        })
+    }
+}
+
+fn netem(
+    link: &'static str,
+    kind: LinkKind,
+    config: &NetemConfig,
+    delay_ms: f64,
+    seed: u64,
+) -> Result<Netem, WorldError> {
+    let mut config = config.clone();
+    config.delay_ms += delay_ms;
+    Netem::new(kind, config, seed).map_err(|error| WorldError::Netem { link, error })
+}
+
+impl World {
+    /// Builds a world for one trial in `mode`.
+    pub fn new(mut config: WorldConfig, mode: Mode) -> Result<Self, WorldError> {
+        let seed = config.seed;
+        let now = Duration::ZERO;
+        let g = config.geometry;
+        if !(config.link_delay_ms.is_finite() && (0.0..=10_000.0).contains(&config.link_delay_ms)) {
+            return Err(WorldError::OutOfRange {
+                field: "link_delay_ms",
+                value: config.link_delay_ms,
+                allowed: "0 to 10000 ms",
+            });
+        }
+        if !(1..=7000).contains(&config.sensor_rate_hz) {
+            return Err(WorldError::OutOfRange {
+                field: "sensor_rate_hz",
+                value: f64::from(config.sensor_rate_hz),
+                allowed: "1 to 7000 Hz",
+            });
+        }
+        if !(config.surface_offset_mm.is_finite() && config.surface_offset_mm.abs() <= 20.0) {
+            return Err(WorldError::OutOfRange {
+                field: "surface_offset_mm",
+                value: config.surface_offset_mm,
+                allowed: "-20 to 20 mm",
+            });
+        }
+        seconds("max_sim_s", config.max_sim_s)?;
+        g.apply_to_session(&mut config.session);
+        config.session.controller.ar.seed = derive_seed(seed, 1);
+
+        let session = Session::new(config.session.clone(), mode, now)?;
+
+        // The robot: home at the start pose, the same envelope as the adapter.
+        let start = g.start_mm();
+        let tool = config.session.tool_wpr;
+        let mut robot_config = config.robot;
+        robot_config.envelope = g.envelope();
+        robot_config.home = adapters::fanuc::Pose::new(
+            start[0] as f32,
+            start[1] as f32,
+            start[2] as f32,
+            tool.w_deg as f32,
+            tool.p_deg as f32,
+            tool.r_deg as f32,
+        );
+        robot_config.seed = derive_seed(seed, 2);
+        let mut knobs = config.faults.robot;
+        knobs.seed = derive_seed(seed, 3);
+        let mut robot = RobotModel::new(robot_config, knobs, now);
+        robot.connect(now, Port::Motion);
+        robot.connect(now, Port::State);
+        let mut fanuc_config = config.fanuc_link;
+        fanuc_config.envelope = g.envelope();
+        let mut fanuc = FanucLink::new(fanuc_config, now);
+        let mut bridge = FanucBridge::new();
+        bridge.start(now, &mut fanuc);
+
+        // The phantom under the probe, behind the Net F/T box.
+        let phantom_config = config
+            .phantom
+            .clone()
+            .unwrap_or_else(|| config.preset.phantom_config());
+        let phantom = Phantom::new(phantom_config)?;
+        let surface_z_mm = g.site_mm[2] + config.surface_offset_mm;
+        let probe = ProbePose {
+            tip_mm: start,
+            wpr: tool,
+        };
+        let mut source = TissueSource::new(
+            phantom,
+            config.session.mounting,
+            [g.site_mm[0], g.site_mm[1]],
+            surface_z_mm,
+            probe,
+            config.gauge_offset,
+        );
+        if let Some((at_s, force)) = config.faults.extra_force_at_s {
+            source.inject_force(seconds("faults.extra_force_at_s", at_s)?, force);
+        }
+        let mut netft_faults = config.faults.netft.clone();
+        netft_faults.seed = derive_seed(seed, 4);
+        let box_options = NetFtOptions {
+            rdt_rate_hz: config.sensor_rate_hz,
+            rdt_buffer_size: config.sensor_records_per_datagram.clamp(1, 40),
+            noise_force_n: config.sensor_noise_n,
+            noise_seed: derive_seed(seed, 5),
+            faults: netft_faults,
+            ..NetFtOptions::default()
+        };
+        let netft_box = NetFtBox::new(box_options, source);
+        let start_command = if config.sensor_records_per_datagram > 1 {
+            adapters::netft::RdtCommand::Buffered
+        } else {
+            adapters::netft::RdtCommand::RealTime
+        };
+        let mut netft = NetftLink::new(NetftLinkConfig {
+            start_command,
+            rdt_rate_hz: config.sensor_rate_hz,
+            ..NetftLinkConfig::default()
+        });
+        netft.start(now);
+
+        let f = &config.faults;
+        let d = config.link_delay_ms;
+        let sensor_down = netem(
+            "sensor_link",
+            LinkKind::Datagram,
+            &f.sensor_link,
+            d,
+            derive_seed(seed, 6),
+        )?;
+        let sensor_up = netem(
+            "sensor_link_up",
+            LinkKind::Datagram,
+            &f.sensor_link_up,
+            d,
+            derive_seed(seed, 7),
+        )?;
+        let robot_down = [
+            netem(
+                "robot_link",
+                LinkKind::Stream,
+                &f.robot_link,
+                d,
+                derive_seed(seed, 8),
+            )?,
+            netem(
+                "robot_link",
+                LinkKind::Stream,
+                &f.robot_link,
+                d,
+                derive_seed(seed, 9),
+            )?,
+        ];
+        let robot_up = netem(
+            "robot_link_up",
+            LinkKind::Stream,
+            &f.robot_link_up,
+            d,
+            derive_seed(seed, 10),
+        )?;
+        let alarm_at = match f.robot_alarm_at_s {
+            Some((at_s, code)) => Some((seconds("faults.robot_alarm_at_s", at_s)?, code)),
+            None => None,
+        };
+        let estop_at = match f.estop_at_s {
+            Some(at_s) => Some(seconds("faults.estop_at_s", at_s)?),
+            None => None,
+        };
+        Ok(Self {
+            config,
+            now,
+            session,
+            bridge,
+            fanuc,
+            robot,
+            netft,
+            netft_box,
+            sensor_down,
+            sensor_up,
+            robot_down,
+            robot_up,
+            robot_min_z_mm: start[2],
+            alarm_at,
+            estop_at,
+        })
+    }
+
+    /// The configuration (with the derived geometry and seeds applied).
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// The session.
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    fn next_deadline(&self) -> Duration {
+        let mut next = self.fanuc.poll_timeout().min(self.robot.next_deadline());
+        let candidates = [
+            self.session.poll_timeout(),
+            self.netft.poll_timeout(),
+            self.netft_box.next_deadline(),
+            self.sensor_down.next_deadline(),
+            self.sensor_up.next_deadline(),
+            self.robot_down[0].next_deadline(),
+            self.robot_down[1].next_deadline(),
+            self.robot_up.next_deadline(),
+            self.alarm_at.map(|(t, _)| t),
+            self.estop_at,
+        ];
+        for t in candidates.into_iter().flatten() {
+            next = next.min(t);
+        }
+        next.max(self.now)
+    }
+
+    /// Runs the trial to its end (or to `max_sim_s`), reporting every item to `sink`.
+    pub fn run(&mut self, sink: &mut dyn TraceSink) -> WorldReport {
+        let mut sink = Hashing {
+            inner: sink,
+            hash: Fnv::new(),
+            items: 0,
+        };
+        let end = Duration::from_secs_f64(self.config.max_sim_s);
+        let mut outcome = None;
+        let mut steps = 0_u64;
+        self.drain_session(&mut sink, &mut outcome);
+        while outcome.is_none() && steps < STEPS_MAX {
+            steps += 1;
+            let next = self.next_deadline();
+            if next > end {
+                self.now = end;
+                break;
+            }
+            self.now = next;
+            self.step(&mut sink, &mut outcome);
+        }
+        let tissue = self.netft_box.source_mut();
+        WorldReport {
+            seed: self.config.seed,
+            outcome,
+            sim_s: self.now.as_secs_f64(),
+            steps,
+            trace_hash: sink.hash.0,
+            trace_items: sink.items,
+            true_max_depth_mm: tissue.true_max_depth_mm(),
+            robot_min_z_mm: self.robot_min_z_mm,
+            netft_counters: *self.netft.counters(),
+            netem: [
+                self.sensor_down.stats(),
+                self.sensor_up.stats(),
+                {
+                    let (a, b) = (self.robot_down[0].stats(), self.robot_down[1].stats());
+                    netem::NetemStats {
+                        sent: a.sent + b.sent,
+                        lost: a.lost + b.lost,
+                        duplicated: a.duplicated + b.duplicated,
+                        reordered: a.reordered + b.reordered,
+                        split: a.split + b.split,
+                        delivered: a.delivered + b.delivered,
+                        stalled: a.stalled + b.stalled,
+                    }
+                },
+                self.robot_up.stats(),
+            ],
+            netft_injected: *self.netft_box.injected(),
+        }
+    }
+
+    fn step(&mut self, sink: &mut Hashing<'_>, outcome: &mut Option<SessionOutcome>) {
+        let now = self.now;
+        let record_raw = self.config.record_raw;
+
+        // Injected device faults.
+        if let Some((at, code)) = self.alarm_at
+            && now >= at
+        {
+            self.alarm_at = None;
+            self.robot.inject_alarm(now, code);
+        }
+        if let Some(at) = self.estop_at
+            && now >= at
+        {
+            self.estop_at = None;
+            self.robot.inject_estop(now);
+        }
+
+        // The robot moves; the probe follows.
+        self.robot.advance(now);
+        let pose = self.robot.tool_position();
+        let tip_mm = [
+            f64::from(pose.x_mm),
+            f64::from(pose.y_mm),
+            f64::from(pose.z_mm),
+        ];
+        self.robot_min_z_mm = self.robot_min_z_mm.min(tip_mm[2]);
+        let wpr = Wpr {
+            w_deg: f64::from(pose.w_deg),
+            p_deg: f64::from(pose.p_deg),
+            r_deg: f64::from(pose.r_deg),
+        };
+        self.netft_box
+            .source_mut()
+            .set_probe(ProbePose { tip_mm, wpr });
+
+        // PC → robot bytes arrive.
+        while let Some(bytes) = self.robot_up.poll_deliver(now) {
+            self.robot.handle_bytes(now, Port::Motion, &bytes);
+        }
+        self.drain_robot(sink);
+        // Robot → PC bytes arrive.
+        for (i, port) in [Port::Motion, Port::State].into_iter().enumerate() {
+            while let Some(bytes) = self.robot_down[i].poll_deliver(now) {
+                if record_raw {
+                    sink.record(
+                        now,
+                        TraceItem::Raw {
+                            link: RawLink::FanucFromRobot,
+                            bytes: &bytes,
+                        },
+                    );
+                }
+                self.fanuc.handle_bytes(now, port, &bytes);
+            }
+        }
+        if now >= self.fanuc.poll_timeout() {
+            self.fanuc.handle_timeout(now);
+        }
+        self.bridge.pump(now, &mut self.fanuc, &mut self.session);
+        self.drain_bridge(sink);
+
+        // PC → box requests arrive; the box samples the tissue and sends.
+        while let Some(bytes) = self.sensor_up.poll_deliver(now) {
+            let _ = self.netft_box.handle_rdt_request(now, PC_ADDR, &bytes);
+        }
+        while let Some((_, datagram)) = self.netft_box.poll_datagram(now) {
+            self.sensor_down.send(now, datagram);
+        }
+        while let Some(datagram) = self.sensor_down.poll_deliver(now) {
+            if record_raw {
+                sink.record(
+                    now,
+                    TraceItem::Raw {
+                        link: RawLink::NetftFromBox,
+                        bytes: &datagram,
+                    },
+                );
+            }
+            let _ = self.netft.handle_datagram(now, &datagram);
+            self.drain_netft(sink);
+        }
+        if self.netft.poll_timeout().is_some_and(|t| now >= t) {
+            self.netft.handle_timeout(now);
+        }
+        self.drain_netft(sink);
+        while let Some(request) = self.netft.poll_transmit() {
+            if record_raw {
+                sink.record(
+                    now,
+                    TraceItem::Raw {
+                        link: RawLink::NetftToBox,
+                        bytes: &request,
+                    },
+                );
+            }
+            self.sensor_up.send(now, request.to_vec());
+        }
+
+        // The session's own deadlines.
+        if self.session.poll_timeout().is_some_and(|t| now >= t) {
+            self.session.on_timeout(now);
+        }
+        self.drain_session(sink, outcome);
+
+        // PC → robot bytes leave.
+        while let Some(bytes) = self.fanuc.poll_transmit() {
+            if record_raw {
+                sink.record(
+                    now,
+                    TraceItem::Raw {
+                        link: RawLink::FanucToRobot,
+                        bytes: &bytes,
+                    },
+                );
+            }
+            self.robot_up.send(now, bytes);
+        }
+    }
+
+    fn drain_robot(&mut self, _sink: &mut Hashing<'_>) {
+        let now = self.now;
+        while let Some(out) = self.robot.poll_transmit() {
+            match out {
+                RobotOutput::Send { port, bytes } => {
+                    let i = usize::from(port == Port::State);
+                    self.robot_down[i].send(now, bytes);
+                }
+                RobotOutput::Close { port } => self.fanuc.handle_disconnect(now, port),
+            }
+        }
+    }
+
+    fn drain_bridge(&mut self, sink: &mut Hashing<'_>) {
+        while let Some(note) = self.bridge.poll_note() {
+            match note {
+                crate::glue::GlueNote::RobotState {
+                    position_mm,
+                    wpr,
+                    in_motion,
+                } => {
+                    sink.record(
+                        self.now,
+                        TraceItem::RobotState {
+                            position_mm,
+                            wpr,
+                            in_motion,
+                        },
+                    );
+                }
+                other => sink.record(self.now, TraceItem::Note(&other)),
+            }
+        }
+    }
+
+    fn drain_netft(&mut self, sink: &mut Hashing<'_>) {
+        while let Some(event) = self.netft.poll_event() {
+            let (sample, note) = netft_event(self.now, &mut self.session, event);
+            if let Some((sample, normal_force_n)) = sample {
+                sink.record(
+                    self.now,
+                    TraceItem::Force {
+                        sample: &sample,
+                        normal_force_n,
+                    },
+                );
+            }
+            if let Some(note) = note {
+                sink.record(self.now, TraceItem::Note(&note));
+            }
+        }
+    }
+
+    fn drain_session(&mut self, sink: &mut Hashing<'_>, outcome: &mut Option<SessionOutcome>) {
+        let now = self.now;
+        while let Some(output) = self.session.poll() {
+            match output {
+                SessionOutput::Robot(request) => {
+                    sink.record(now, TraceItem::Request(&request));
+                    self.bridge
+                        .request(now, &mut self.fanuc, &mut self.session, request);
+                }
+                SessionOutput::Event(event) => sink.record(now, TraceItem::Event(&event)),
+                SessionOutput::Finished(finished) => {
+                    sink.record(now, TraceItem::Finished(&finished));
+                    *outcome = Some(finished);
+                }
+            }
+        }
+        self.drain_bridge(sink);
+    }
+}
