@@ -93,10 +93,6 @@ fn array(v: Vector3<f64>) -> [f64; 3] {
 }
 
 impl SensorMounting {
-    fn sensor_to_user(&self, tool_in_user: Wpr) -> Rotation3<f64> {
-        tool_in_user.rotation() * self.sensor_in_tool.rotation()
-    }
-
     fn unit_normal(&self) -> Vector3<f64> {
         let n = vector(self.surface_normal);
         let norm = n.norm();
@@ -107,35 +103,90 @@ impl SensorMounting {
         }
     }
 
+    /// This mounting with the tool at `tool_in_user`: the sensor → user rotation computed once, for
+    /// converting many samples at the same orientation (see [`OrientedMounting`]).
+    pub fn oriented(&self, tool_in_user: Wpr) -> OrientedMounting {
+        OrientedMounting {
+            mounting: *self,
+            tool_in_user,
+            rotation: tool_in_user.rotation() * self.sensor_in_tool.rotation(),
+            normal: self.unit_normal(),
+            r_m: vector(self.tcp_offset_mm) / 1000.0,
+        }
+    }
+
     /// The wrench measured in the sensor frame, expressed in the user frame at the indenter centre.
     pub fn to_surface(&self, measured: Wrench, tool_in_user: Wpr) -> SurfaceWrench {
-        let rotation = self.sensor_to_user(tool_in_user);
-        let f_sensor = vector(measured.force_n);
-        // Moving the torque's reference point from the sensor origin to the indenter centre r:
-        // τ_c = τ_o − r × f.
-        let r_m = vector(self.tcp_offset_mm) / 1000.0;
-        let tau_centre_sensor = vector(measured.torque_nm) - r_m.cross(&f_sensor);
-        let f_user = rotation * f_sensor;
-        let normal = self.unit_normal();
-        let normal_force_n = f_user.dot(&normal);
-        let tangential_force_n = (f_user - normal * normal_force_n).norm();
-        SurfaceWrench {
-            force_n: array(f_user),
-            torque_nm: array(rotation * tau_centre_sensor),
-            normal_force_n,
-            tangential_force_n,
-        }
+        self.oriented(tool_in_user).to_surface(measured)
     }
 
     /// The inverse: a force acting on the indenter centre, given in the user frame, as the sensor
     /// would measure it (the emulated Net F/T box needs this to turn tissue forces into counts).
     pub fn to_sensor(&self, force_user_n: [f64; 3], tool_in_user: Wpr) -> Wrench {
-        let rotation = self.sensor_to_user(tool_in_user);
-        let f_sensor = rotation.inverse() * vector(force_user_n);
-        let r_m = vector(self.tcp_offset_mm) / 1000.0;
+        self.oriented(tool_in_user).to_sensor(force_user_n)
+    }
+}
+
+/// A [`SensorMounting`] at one tool orientation, with the sensor → user rotation, the unit normal and
+/// the lever arm computed once. The tool orientation changes rarely (it is commanded per move), while
+/// samples arrive at up to 7 kHz: converting through this gives exactly the results of
+/// [`SensorMounting::to_surface`] and [`SensorMounting::to_sensor`] without recomputing the rotation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrientedMounting {
+    mounting: SensorMounting,
+    tool_in_user: Wpr,
+    rotation: Rotation3<f64>,
+    normal: Vector3<f64>,
+    r_m: Vector3<f64>,
+}
+
+impl OrientedMounting {
+    /// The mounting.
+    pub fn mounting(&self) -> SensorMounting {
+        self.mounting
+    }
+
+    /// The tool orientation this was computed for.
+    pub fn tool_in_user(&self) -> Wpr {
+        self.tool_in_user
+    }
+
+    /// Re-orients to `tool_in_user`, recomputing the rotation only if the orientation changed.
+    pub fn set_tool(&mut self, tool_in_user: Wpr) {
+        if tool_in_user != self.tool_in_user {
+            *self = self.mounting.oriented(tool_in_user);
+        }
+    }
+
+    /// See [`SensorMounting::to_surface`].
+    pub fn to_surface(&self, measured: Wrench) -> SurfaceWrench {
+        let f_sensor = vector(measured.force_n);
+        // Moving the torque's reference point from the sensor origin to the indenter centre r:
+        // τ_c = τ_o − r × f.
+        let tau_centre_sensor = vector(measured.torque_nm) - self.r_m.cross(&f_sensor);
+        let f_user = self.rotation * f_sensor;
+        let normal_force_n = f_user.dot(&self.normal);
+        let tangential_force_n = (f_user - self.normal * normal_force_n).norm();
+        SurfaceWrench {
+            force_n: array(f_user),
+            torque_nm: array(self.rotation * tau_centre_sensor),
+            normal_force_n,
+            tangential_force_n,
+        }
+    }
+
+    /// The compressive normal force of a wrench measured in the sensor frame: exactly
+    /// [`OrientedMounting::to_surface`]`(measured).normal_force_n`, without the rest.
+    pub fn normal_force_n(&self, measured_force_n: [f64; 3]) -> f64 {
+        (self.rotation * vector(measured_force_n)).dot(&self.normal)
+    }
+
+    /// See [`SensorMounting::to_sensor`].
+    pub fn to_sensor(&self, force_user_n: [f64; 3]) -> Wrench {
+        let f_sensor = self.rotation.inverse() * vector(force_user_n);
         Wrench {
             force_n: array(f_sensor),
-            torque_nm: array(r_m.cross(&f_sensor)),
+            torque_nm: array(self.r_m.cross(&f_sensor)),
         }
     }
 }
@@ -216,6 +267,34 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(1000))]
+        #[test]
+        fn a_cached_orientation_converts_exactly_like_the_direct_calls(
+            w in -180.0..180.0_f64, p in -89.0..89.0_f64, r in -180.0..180.0_f64,
+            w2 in -180.0..180.0_f64, p2 in -89.0..89.0_f64,
+            mw in -180.0..180.0_f64, mp in -89.0..89.0_f64,
+            f in prop::array::uniform3(-20.0..20.0_f64),
+            t in prop::array::uniform3(-0.2..0.2_f64),
+        ) {
+            let mounting = SensorMounting {
+                sensor_in_tool: Wpr { w_deg: mw, p_deg: mp, r_deg: 0.0 },
+                ..SensorMounting::default()
+            };
+            let first = Wpr { w_deg: w, p_deg: p, r_deg: r };
+            let second = Wpr { w_deg: w2, p_deg: p2, r_deg: r };
+            let mut frame = mounting.oriented(first);
+            let measured = Wrench { force_n: f, torque_nm: t };
+            for tool in [first, second, second, first] {
+                frame.set_tool(tool);
+                prop_assert_eq!(frame.tool_in_user(), tool);
+                prop_assert_eq!(frame.to_surface(measured), mounting.to_surface(measured, tool));
+                prop_assert_eq!(frame.to_sensor(f), mounting.to_sensor(f, tool));
+                prop_assert_eq!(
+                    frame.normal_force_n(f).to_bits(),
+                    mounting.to_surface(measured, tool).normal_force_n.to_bits()
+                );
+            }
+        }
+
         #[test]
         fn sensor_and_surface_frames_round_trip(
             w in -180.0..180.0_f64, p in -89.0..89.0_f64, r in -180.0..180.0_f64,

@@ -32,6 +32,11 @@ pub enum GlueNote {
         /// What.
         what: String,
     },
+    /// A Net F/T event worth recording that is not a fault (streaming began, a fault cleared).
+    SensorInfo {
+        /// What.
+        what: String,
+    },
     /// A Fanuc link event that does not end the trial.
     RobotInfo {
         /// What.
@@ -55,6 +60,8 @@ pub struct FanucBridge {
     queued: VecDeque<RobotRequest>,
     last_state_seq: Option<i32>,
     notes: VecDeque<GlueNote>,
+    /// A re-arm (RESET) is in flight after our own stop.
+    rearming: bool,
 }
 
 fn pose_of(target_mm: [f64; 3], wpr: Wpr) -> Pose {
@@ -96,10 +103,22 @@ impl FanucBridge {
         let _ = link.arm(now);
     }
 
+    /// Whether requests wait for the link (the next [`FanucBridge::pump`] retries them).
+    pub fn has_queued(&self) -> bool {
+        !self.queued.is_empty()
+    }
+
     /// Notes gathered so far (robot states and informational events). Drain after every
     /// [`FanucBridge::pump`]; at most a bounded number are kept.
     pub fn poll_note(&mut self) -> Option<GlueNote> {
         self.notes.pop_front()
+    }
+
+    fn armed_note(&mut self) {
+        self.rearming = false;
+        self.note(GlueNote::RobotInfo {
+            what: "armed".into(),
+        });
     }
 
     fn note(&mut self, note: GlueNote) {
@@ -125,9 +144,17 @@ impl FanucBridge {
     ) {
         match request {
             RobotRequest::Stop => {
-                // The link latches StopRequested; the next move re-arms it first.
+                // The link latches StopRequested; the next move re-arms it first. A second stop
+                // while the first is still being re-armed would race two RESETs: skip it, the link
+                // is already stopped.
                 self.queued.clear();
-                link.stop(now);
+                if !link
+                    .latched()
+                    .is_some_and(|f| *f == FanucFault::StopRequested)
+                    && !self.rearming
+                {
+                    link.stop(now);
+                }
             }
             RobotRequest::Move { .. } => {
                 if self.queued.is_empty() {
@@ -171,7 +198,9 @@ impl FanucBridge {
                 true
             }
             Err(MoveError::Latched(FanucFault::StopRequested)) | Err(MoveError::NotArmed) => {
-                let _ = link.arm(now);
+                if link.arm(now).is_ok() {
+                    self.rearming = true;
+                }
                 self.queue_front(request);
                 false
             }
@@ -213,9 +242,7 @@ impl FanucBridge {
         }
         while let Some(event) = link.poll_event() {
             match event {
-                FanucEvent::Armed => self.note(GlueNote::RobotInfo {
-                    what: "armed".into(),
-                }),
+                FanucEvent::Armed => self.armed_note(),
                 FanucEvent::MoveAccepted { seq } => {
                     if let Some(c) = self.controller_seq(seq) {
                         session.on_move_accepted(now, c);
@@ -249,6 +276,7 @@ impl FanucBridge {
                     session.on_robot_fault(now, format!("robot link: {fault}"))
                 }
                 FanucEvent::ArmRefused { alarm_code } => {
+                    self.rearming = false;
                     self.queued.clear();
                     session
                         .on_robot_fault(now, format!("robot refused re-arm (alarm {alarm_code})"));
@@ -305,7 +333,7 @@ pub fn netft_event(
         },
         other => (
             None,
-            Some(GlueNote::SensorWarning {
+            Some(GlueNote::SensorInfo {
                 what: format!("{other:?}"),
             }),
         ),

@@ -287,6 +287,14 @@ pub struct SafetyMonitor {
     moving: bool,
     latched: Option<Violation>,
     max_depth_mm: f64,
+    /// The staleness limits as durations (plus the 1 µs margin of [`SafetyMonitor::poll_timeout`]),
+    /// computed once: sensor, robot, iteration.
+    after: [Duration; 3],
+}
+
+/// `limit_ms` as a duration past which a gap is a violation (1 µs past the limit).
+fn limit_after(limit_ms: f64) -> Duration {
+    Duration::from_secs_f64(limit_ms / 1000.0) + Duration::from_micros(1)
 }
 
 fn ms(d: Duration) -> f64 {
@@ -297,7 +305,13 @@ impl SafetyMonitor {
     /// A monitor with these limits, not yet armed.
     pub fn new(limits: SafetyLimits) -> Result<Self, SafetyLimitsError> {
         limits.validate()?;
+        let after = [
+            limit_after(limits.sensor_stale_ms),
+            limit_after(limits.robot_stale_ms),
+            limit_after(limits.iteration_gap_ms_max),
+        ];
         Ok(Self {
+            after,
             limits,
             armed_at: None,
             last_force_at: None,
@@ -382,9 +396,17 @@ impl SafetyMonitor {
         [clamp(x, 0), clamp(y, 1), self.limits.retract_z_mm]
     }
 
-    /// A normal-force sample (compressive positive, newtons) at `now`. Returns a violation it latched.
+    /// A normal-force sample (compressive positive, newtons) at `now`. Returns the violation it
+    /// latched, if this sample latched one (not again while already latched).
     pub fn observe_force(&mut self, now: Duration, normal_force_n: f64) -> Option<Violation> {
         self.last_force_at = Some(now);
+        let already_latched = self.latched.is_some();
+        let violation = self.force_violation(normal_force_n)?;
+        // Report a violation once, when it latches; later ones are already being handled.
+        (!already_latched).then_some(violation)
+    }
+
+    fn force_violation(&mut self, normal_force_n: f64) -> Option<Violation> {
         if !normal_force_n.is_finite() {
             return Some(self.latch(Violation::SensorFault));
         }
@@ -537,18 +559,13 @@ impl SafetyMonitor {
         if self.latched.is_some() {
             return None;
         }
-        let after = |last: Option<Duration>, limit_ms: f64| {
-            last.unwrap_or(armed_at).max(armed_at)
-                + Duration::from_secs_f64(limit_ms / 1000.0)
-                + Duration::from_micros(1)
+        let [sensor, robot, iteration] = self.after;
+        let after = |last: Option<Duration>, limit: Duration| {
+            last.unwrap_or(armed_at).max(armed_at) + limit
         };
-        let mut next = after(self.last_force_at, self.limits.sensor_stale_ms)
-            .min(after(self.last_robot_at, self.limits.robot_stale_ms));
+        let mut next = after(self.last_force_at, sensor).min(after(self.last_robot_at, robot));
         if self.moving {
-            next = next.min(after(
-                self.last_iteration_at,
-                self.limits.iteration_gap_ms_max,
-            ));
+            next = next.min(after(self.last_iteration_at, iteration));
         }
         Some(next)
     }

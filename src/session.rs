@@ -25,11 +25,15 @@ use controller::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::frames::{SensorMounting, Wpr, Wrench};
+use crate::frames::{OrientedMounting, SensorMounting, Wpr, Wrench};
 use crate::safety::{SafetyLimits, SafetyLimitsError, SafetyMonitor, Verdict, Violation};
 
 /// The sequence number the session uses for its own retract when the controller does not retract.
 pub const SAFETY_RETRACT_SEQ: u32 = u32::MAX;
+
+/// How long the tare waits for a first force sample before the session gives up (the sensor
+/// never streamed): nothing has moved by then.
+const TARE_SENSOR_WAIT: Duration = Duration::from_secs(2);
 
 /// Most outputs the session queues; the driver drains after every call.
 const OUTPUT_QUEUE_MAX: usize = 4096;
@@ -155,7 +159,10 @@ pub enum SessionOutput {
 #[derive(Debug)]
 enum Stage {
     Taring {
+        /// When the tare window closes: `tare_ms` after the first sample.
         until: Option<Duration>,
+        /// When to give up if no sample comes at all.
+        give_up_at: Duration,
         sum: Wrench,
         samples: u32,
     },
@@ -172,10 +179,21 @@ pub struct Session {
     controller: Option<Controller>,
     monitor: SafetyMonitor,
     bias: Wrench,
-    tool_wpr_reported: Wpr,
+    /// The mounting at the robot's last reported tool orientation (rotation cached).
+    frame: OrientedMounting,
+    /// The tare window as a duration.
+    tare_window: Duration,
     outputs: VecDeque<SessionOutput>,
     safety_retract_pending: bool,
+    /// When the session stops waiting for its own retract (the robot's reply and move timeouts
+    /// after it was commanded): a robot that never answers must not keep the trial open.
+    safety_retract_give_up_at: Option<Duration>,
+    /// The controller's retract has been sent to the robot.
+    controller_retract_sent: bool,
     outcome: Option<Outcome>,
+    /// [`Session::poll_timeout`], recomputed at the end of every input (drivers ask for it at
+    /// every step of their loop).
+    deadline: Option<Duration>,
 }
 
 fn timestamp(d: Duration) -> Timestamp {
@@ -198,26 +216,33 @@ impl Session {
         // Validate the mode by building (and discarding) a controller now: errors surface at once.
         Controller::new(config.controller.clone(), mode, timestamp(now))?;
         let monitor = SafetyMonitor::new(config.safety.clone())?;
-        let tool_wpr_reported = config.tool_wpr;
+        let frame = config.mounting.oriented(config.tool_wpr);
+        let tare_window = Duration::from_secs_f64(config.tare_ms / 1000.0);
         let mut session = Self {
             config,
             mode,
             stage: Stage::Taring {
                 until: None,
+                give_up_at: now + tare_window + TARE_SENSOR_WAIT,
                 sum: Wrench::default(),
                 samples: 0,
             },
             controller: None,
             monitor,
             bias: Wrench::default(),
-            tool_wpr_reported,
+            frame,
+            tare_window,
             outputs: VecDeque::new(),
             safety_retract_pending: false,
+            safety_retract_give_up_at: None,
+            controller_retract_sent: false,
             outcome: None,
+            deadline: None,
         };
         if session.config.tare_ms == 0.0 {
             session.start_controller(now)?;
         }
+        session.refresh_deadline();
         Ok(session)
     }
 
@@ -265,14 +290,20 @@ impl Session {
     /// A force sample measured at `sample_time` (sensor frame, not tared), arriving at `now`. Returns
     /// the compressive normal force after tare and frame transform, for the recording.
     pub fn on_force(&mut self, now: Duration, sample_time: Duration, measured: Wrench) -> f64 {
+        let result = self.on_force_inner(now, sample_time, measured);
+        self.refresh_deadline();
+        result
+    }
+
+    fn on_force_inner(&mut self, now: Duration, sample_time: Duration, measured: Wrench) -> f64 {
         if let Stage::Taring {
             until,
             sum,
             samples,
+            ..
         } = &mut self.stage
         {
-            let until =
-                *until.get_or_insert(now + Duration::from_secs_f64(self.config.tare_ms / 1000.0));
+            let window_end = *until.get_or_insert(now + self.tare_window);
             if measured
                 .force_n
                 .iter()
@@ -285,40 +316,15 @@ impl Session {
                 }
                 *samples += 1;
             }
-            if now >= until && *samples > 0 {
-                let n = f64::from(*samples);
-                let bias = Wrench {
-                    force_n: sum.force_n.map(|v| v / n),
-                    torque_nm: sum.torque_nm.map(|v| v / n),
-                };
-                let samples = *samples;
-                self.bias = bias;
-                self.push(SessionOutput::Event(SessionEvent::Tared {
-                    t_s: now.as_secs_f64(),
-                    bias,
-                    samples,
-                }));
-                // The config was validated in `new`, so this cannot fail; keep it total anyway.
-                if let Err(e) = self.start_controller(now) {
-                    self.push(SessionOutput::Event(SessionEvent::SafetyViolation {
-                        t_s: now.as_secs_f64(),
-                        violation: Violation::SensorFault,
-                    }));
-                    let _ = e;
-                    self.stage = Stage::Finished;
-                }
+            if now >= window_end {
+                self.finish_tare(now);
             }
             return f64::NAN;
         }
-        let tared = Wrench {
-            force_n: std::array::from_fn(|i| measured.force_n[i] - self.bias.force_n[i]),
-            torque_nm: std::array::from_fn(|i| measured.torque_nm[i] - self.bias.torque_nm[i]),
-        };
-        let normal_force_n = self
-            .config
-            .mounting
-            .to_surface(tared, self.tool_wpr_reported)
-            .normal_force_n;
+        // Only the force enters the normal force (the torque is not needed for it).
+        let tared_force_n: [f64; 3] =
+            std::array::from_fn(|i| measured.force_n[i] - self.bias.force_n[i]);
+        let normal_force_n = self.frame.normal_force_n(tared_force_n);
         if let Some(violation) = self.monitor.observe_force(now, normal_force_n) {
             self.safety_stop(now, violation);
         }
@@ -340,11 +346,22 @@ impl Session {
         wpr: Wpr,
         in_motion: bool,
     ) {
+        self.on_robot_state_inner(now, position_mm, wpr, in_motion);
+        self.refresh_deadline();
+    }
+
+    fn on_robot_state_inner(
+        &mut self,
+        now: Duration,
+        position_mm: [f64; 3],
+        wpr: Wpr,
+        in_motion: bool,
+    ) {
         if [wpr.w_deg, wpr.p_deg, wpr.r_deg]
             .iter()
             .all(|v| v.is_finite())
         {
-            self.tool_wpr_reported = wpr;
+            self.frame.set_tool(wpr);
         }
         if let Some(violation) = self.monitor.observe_robot(now, position_mm) {
             self.safety_stop(now, violation);
@@ -360,6 +377,11 @@ impl Session {
 
     /// The robot accepted move `seq`.
     pub fn on_move_accepted(&mut self, now: Duration, seq: u32) {
+        self.on_move_accepted_inner(now, seq);
+        self.refresh_deadline();
+    }
+
+    fn on_move_accepted_inner(&mut self, now: Duration, seq: u32) {
         if seq != SAFETY_RETRACT_SEQ {
             self.feed(now, Input::MoveAccepted { seq });
         }
@@ -367,6 +389,11 @@ impl Session {
 
     /// The robot completed move `seq`.
     pub fn on_move_done(&mut self, now: Duration, seq: u32) {
+        self.on_move_done_inner(now, seq);
+        self.refresh_deadline();
+    }
+
+    fn on_move_done_inner(&mut self, now: Duration, seq: u32) {
         if seq == SAFETY_RETRACT_SEQ {
             self.safety_retract_pending = false;
             self.check_finished();
@@ -377,6 +404,11 @@ impl Session {
 
     /// The robot refused move `seq`.
     pub fn on_move_rejected(&mut self, now: Duration, seq: u32, reason: String) {
+        self.on_move_rejected_inner(now, seq, reason);
+        self.refresh_deadline();
+    }
+
+    fn on_move_rejected_inner(&mut self, now: Duration, seq: u32, reason: String) {
         if seq == SAFETY_RETRACT_SEQ {
             self.safety_retract_pending = false;
             self.check_finished();
@@ -387,17 +419,83 @@ impl Session {
 
     /// The robot adapter reports a fault (alarm, e-stop, link lost, …).
     pub fn on_robot_fault(&mut self, now: Duration, reason: String) {
+        self.on_robot_fault_inner(now, reason);
+        self.refresh_deadline();
+    }
+
+    fn on_robot_fault_inner(&mut self, now: Duration, reason: String) {
+        // A robot fault ends any hope of the safety retract completing: stop waiting for it.
         self.safety_retract_pending = false;
         self.feed(now, Input::RobotFault { reason });
+        self.check_finished();
     }
 
     /// The sensor adapter reports a fault (saturation, error bit, reboot, stale, …).
     pub fn on_sensor_fault(&mut self, now: Duration, reason: String) {
+        self.on_sensor_fault_inner(now, reason);
+        self.refresh_deadline();
+    }
+
+    fn on_sensor_fault_inner(&mut self, now: Duration, reason: String) {
         self.feed(now, Input::SensorFault { reason });
+    }
+
+    /// Ends the tare at `now`: starts the controller with the averaged bias, or — if no usable
+    /// sample came — ends the session as a sensor fault before anything moved.
+    fn finish_tare(&mut self, now: Duration) {
+        let Stage::Taring { sum, samples, .. } = &self.stage else {
+            return;
+        };
+        if *samples == 0 {
+            self.stage = Stage::Finished;
+            let reason =
+                "no usable force sample during the tare: the sensor is not streaming".to_owned();
+            self.push(SessionOutput::Finished(SessionOutcome {
+                outcome: Outcome {
+                    reason: controller::EndReason::SensorFault { reason },
+                    summary: controller::Summary::default(),
+                },
+                safety_violation: None,
+                monitor_max_depth_mm: 0.0,
+            }));
+            return;
+        }
+        let n = f64::from(*samples);
+        let bias = Wrench {
+            force_n: sum.force_n.map(|v| v / n),
+            torque_nm: sum.torque_nm.map(|v| v / n),
+        };
+        let samples = *samples;
+        self.bias = bias;
+        self.push(SessionOutput::Event(SessionEvent::Tared {
+            t_s: now.as_secs_f64(),
+            bias,
+            samples,
+        }));
+        // The config was validated in `new`, so this cannot fail; keep it total anyway.
+        if self.start_controller(now).is_err() {
+            self.push(SessionOutput::Event(SessionEvent::SafetyViolation {
+                t_s: now.as_secs_f64(),
+                violation: Violation::SensorFault,
+            }));
+            self.stage = Stage::Finished;
+        }
     }
 
     /// A deadline passed.
     pub fn on_timeout(&mut self, now: Duration) {
+        self.on_timeout_inner(now);
+        self.refresh_deadline();
+    }
+
+    fn on_timeout_inner(&mut self, now: Duration) {
+        if let Stage::Taring {
+            until, give_up_at, ..
+        } = self.stage
+            && (until.is_some_and(|u| now >= u) || now >= give_up_at)
+        {
+            self.finish_tare(now);
+        }
         if let Some(violation) = self.monitor.tick(now) {
             self.safety_stop(now, violation);
         }
@@ -405,15 +503,37 @@ impl Session {
             c.handle_timeout(timestamp(now));
         }
         self.drain_controller(now);
+        if self.safety_retract_pending && self.safety_retract_give_up_at.is_some_and(|at| now >= at)
+        {
+            // The robot neither completed, refused nor faulted the retract in time: give up on it
+            // (the monitor stays latched) so that the trial ends.
+            self.safety_retract_pending = false;
+            self.check_finished();
+        }
     }
 
     /// The next deadline.
     pub fn poll_timeout(&self) -> Option<Duration> {
+        debug_assert_eq!(
+            self.deadline,
+            self.compute_deadline(),
+            "stale cached deadline"
+        );
+        self.deadline
+    }
+
+    fn refresh_deadline(&mut self) {
+        self.deadline = self.compute_deadline();
+    }
+
+    fn compute_deadline(&self) -> Option<Duration> {
         if self.is_finished() {
             return None;
         }
         let tare = match &self.stage {
-            Stage::Taring { until, .. } => *until,
+            Stage::Taring {
+                until, give_up_at, ..
+            } => Some(until.unwrap_or(*give_up_at)),
             _ => None,
         };
         [
@@ -423,6 +543,8 @@ impl Session {
                 .map(duration),
             self.monitor.poll_timeout(),
             tare,
+            self.safety_retract_give_up_at
+                .filter(|_| self.safety_retract_pending),
         ]
         .into_iter()
         .flatten()
@@ -448,8 +570,20 @@ impl Session {
             t_s: now.as_secs_f64(),
             violation: violation.clone(),
         }));
-        self.push(SessionOutput::Robot(RobotRequest::Stop));
+        if self.safety_retract_pending {
+            // The monitor's retract is already under way: stopping again would only cancel it.
+            return;
+        }
+        // Stop the move in flight — unless it is already the controller's retract (straight up,
+        // away from the tissue): then let it finish and follow it with the monitor's own retract.
+        if !self.controller_retract_sent {
+            self.push(SessionOutput::Robot(RobotRequest::Stop));
+        }
         self.safety_retract_pending = true;
+        let limits = &self.config.controller.limits;
+        let wait_s = (limits.robot_reply_timeout_ms + limits.move_timeout_ms) / 1000.0;
+        self.safety_retract_give_up_at =
+            Some(now.saturating_add(Duration::try_from_secs_f64(wait_s).unwrap_or(Duration::MAX)));
         let retract = RobotRequest::Move {
             seq: SAFETY_RETRACT_SEQ,
             target_mm: self.monitor.retract_target_mm(),
@@ -529,13 +663,16 @@ impl Session {
             return;
         }
         match self.monitor.check_move(now, target_mm) {
-            Verdict::Allow => self.push(SessionOutput::Robot(RobotRequest::Move {
-                seq,
-                target_mm,
-                wpr: self.config.tool_wpr,
-                speed_mm_s,
-                kind,
-            })),
+            Verdict::Allow => {
+                self.controller_retract_sent |= kind == MoveKind::Retract;
+                self.push(SessionOutput::Robot(RobotRequest::Move {
+                    seq,
+                    target_mm,
+                    wpr: self.config.tool_wpr,
+                    speed_mm_s,
+                    kind,
+                }));
+            }
             Verdict::Block { violation, .. } => self.safety_stop(now, violation),
         }
     }

@@ -24,9 +24,25 @@ fn static_then_autonomous_smoke() {
     let mut w = World::new(WorldConfig::default(), Mode::Static).unwrap();
     let r = w.run(&mut Print(0));
     println!("{:#?}", r.outcome);
-    println!("sim {} steps {} items {} true max depth {}", r.sim_s, r.steps, r.trace_items, r.true_max_depth_mm);
-    let threshold = r.outcome.as_ref().unwrap().outcome.summary.threshold_kpa.unwrap();
-    let mut w = World::new(WorldConfig::default(), Mode::Autonomous { threshold_kpa: threshold }).unwrap();
+    println!(
+        "sim {} steps {} items {} true max depth {}",
+        r.sim_s, r.steps, r.trace_items, r.true_max_depth_mm
+    );
+    let threshold = r
+        .outcome
+        .as_ref()
+        .unwrap()
+        .outcome
+        .summary
+        .threshold_kpa
+        .unwrap();
+    let mut w = World::new(
+        WorldConfig::default(),
+        Mode::Autonomous {
+            threshold_kpa: threshold,
+        },
+    )
+    .unwrap();
     let t0 = std::time::Instant::now();
     let r = w.run(&mut NullSink);
     println!("{:#?}", r.outcome);

@@ -105,9 +105,17 @@ async fn run_sequence(server: &RobotServer, client: &mut FanucClient) {
             took <= nominal + Duration::from_millis(750),
             "move {i} took {took:?} ≫ nominal {nominal:?}"
         );
+        // The server publishes its snapshot after each model step; on a loaded machine the MoveDone
+        // can overtake that publication, so wait (bounded) for a snapshot at rest on the target.
+        let mut watcher = server.watch();
+        let settled = timeout(
+            Duration::from_secs(2),
+            watcher.wait_for(|s| s.pose.distance_mm(&target) <= 0.08 + 1e-4),
+        )
+        .await;
         let pose = server.snapshot().pose;
         assert!(
-            pose.distance_mm(&target) <= 0.08 + 1e-4,
+            matches!(settled, Ok(Ok(_))),
             "true pose {pose:?} vs target {target:?}"
         );
     }

@@ -79,7 +79,6 @@ pub struct FaultOptions {
     pub extra_force_at_s: Option<(f64, [f64; 3])>,
 }
 
-
 /// Everything a world run needs. The default is the paper's protocol on `nodule-12` in the emulated
 /// cell, fault-free.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -194,8 +193,9 @@ pub struct WorldReport {
     pub sim_s: f64,
     /// Loop steps taken.
     pub steps: u64,
-    /// FNV-1a hash of the full trace (every item the sink received, serialised): equal hashes mean
-    /// equal runs.
+    /// Hash of the full trace (every item the sink received: force samples and robot states field
+    /// by field, raw bytes as they are, the other items as their JSON lines), word-wise and
+    /// platform-independent: equal hashes mean equal runs.
     pub trace_hash: u64,
     /// Trace items.
     pub trace_items: u64,
@@ -211,59 +211,127 @@ pub struct WorldReport {
     pub netft_injected: mock_hw::netft::Injected,
 }
 
-struct Fnv(u64);
-
-impl Fnv {
-    fn new() -> Self {
-        Self(0xcbf2_9ce4_8422_2325)
-    }
-    fn update(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 ^= u64::from(*b);
-            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
+/// The trace hash: word-wise, one 64 × 64 → 128-bit folded multiply (wyhash's "mum") per pair of
+/// little-endian 64-bit words, so it is fast on a 1 kHz trace and the same on every platform.
+struct TraceHash {
+    state: u64,
+    pending: Option<u64>,
 }
 
-impl std::io::Write for Fnv {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.update(buf);
-        Ok(buf.len())
+const HASH_K0: u64 = 0xa076_1d64_78bd_642f;
+const HASH_K1: u64 = 0xe703_7ed1_a0b4_28db;
+
+impl TraceHash {
+    fn new() -> Self {
+        Self {
+            state: 0x243f_6a88_85a3_08d3,
+            pending: None,
+        }
     }
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
+
+    /// Mixes two words in. The rotated old state is folded back so that no word value can erase
+    /// it.
+    fn mix(&mut self, a: u64, b: u64) {
+        let product = u128::from(a ^ self.state ^ HASH_K0) * u128::from(b ^ HASH_K1);
+        self.state = (product as u64) ^ ((product >> 64) as u64) ^ self.state.rotate_left(29);
+    }
+
+    /// Adds one word (mixed in pairs).
+    fn word(&mut self, w: u64) {
+        match self.pending.take() {
+            Some(a) => self.mix(a, w),
+            None => self.pending = Some(w),
+        }
+    }
+
+    fn f64(&mut self, v: f64) {
+        self.word(v.to_bits());
+    }
+
+    /// Mixes a byte string in: its 8-byte words (the last one zero-padded), then its length.
+    fn bytes(&mut self, bytes: &[u8]) {
+        let mut chunks = bytes.chunks_exact(8);
+        for chunk in &mut chunks {
+            let mut w = [0u8; 8];
+            w.copy_from_slice(chunk);
+            self.word(u64::from_le_bytes(w));
+        }
+        let rest = chunks.remainder();
+        if !rest.is_empty() {
+            let mut w = [0u8; 8];
+            for (d, s) in w.iter_mut().zip(rest) {
+                *d = *s;
+            }
+            self.word(u64::from_le_bytes(w));
+        }
+        self.word(bytes.len() as u64);
+    }
+
+    /// The final value (SplitMix64's finaliser over the state).
+    fn finish(&self) -> u64 {
+        let mut z = self.state;
+        if let Some(last) = self.pending {
+            // An odd word out: mix it with a marker (on a copy; the stream may go on).
+            let product = u128::from(last ^ z ^ HASH_K0) * u128::from(HASH_K1 ^ 1);
+            z = (product as u64) ^ ((product >> 64) as u64) ^ z.rotate_left(29);
+        }
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
     }
 }
 
 /// A sink that hashes every item and forwards it.
 struct Hashing<'a> {
     inner: &'a mut dyn TraceSink,
-    hash: Fnv,
+    hash: TraceHash,
     items: u64,
+    /// Reused buffer for the JSON lines of the rarer items.
+    scratch: Vec<u8>,
 }
 
 impl TraceSink for Hashing<'_> {
     fn record(&mut self, t: Duration, item: TraceItem<'_>) {
         self.items += 1;
-        self.hash.update(&t.as_nanos().to_le_bytes());
+        self.hash
+            .word(u64::try_from(t.as_nanos()).unwrap_or(u64::MAX));
         match item {
-            // Hashing the hot items field by field keeps a 1 kHz run fast.
+            // The hot items are hashed field by field: a 1 kHz run stays fast.
             TraceItem::Force {
                 sample,
                 normal_force_n,
             } => {
-                self.hash.update(&sample.rdt_sequence.to_le_bytes());
+                self.hash.word(1);
+                self.hash.word(u64::from(sample.rdt_sequence));
                 for v in sample.wrench {
-                    self.hash.update(&v.to_bits().to_le_bytes());
+                    self.hash.f64(v);
                 }
-                self.hash.update(&normal_force_n.to_bits().to_le_bytes());
+                self.hash.f64(normal_force_n);
+            }
+            TraceItem::RobotState {
+                position_mm,
+                wpr,
+                in_motion,
+            } => {
+                self.hash.word(2);
+                for v in position_mm {
+                    self.hash.f64(v);
+                }
+                for v in [wpr.w_deg, wpr.p_deg, wpr.r_deg] {
+                    self.hash.f64(v);
+                }
+                self.hash.word(u64::from(in_motion));
             }
             TraceItem::Raw { link, bytes } => {
-                self.hash.update(link.topic().as_bytes());
-                self.hash.update(bytes);
+                self.hash.word(3);
+                self.hash.bytes(link.topic().as_bytes());
+                self.hash.bytes(bytes);
             }
             other => {
-                let _ = serde_json::to_writer(&mut self.hash, &other.line());
+                self.hash.word(4);
+                self.scratch.clear();
+                let _ = serde_json::to_writer(&mut self.scratch, &other.line());
+                self.hash.bytes(&self.scratch);
             }
         }
         self.inner.record(t, item);
@@ -299,6 +367,11 @@ pub struct World {
     robot_min_z_mm: f64,
     alarm_at: Option<(Duration, i32)>,
     estop_at: Option<Duration>,
+    /// The earliest deadline of the robot side (robot model, Fanuc link, the robot links, injected
+    /// alarm and e-stop), cached while nothing touched that side.
+    robot_next: Duration,
+    /// The robot side was touched since `robot_next` was computed.
+    robot_dirty: bool,
 }
 
 impl std::fmt::Debug for World {
@@ -500,6 +573,8 @@ impl World {
             robot_min_z_mm: start[2],
             alarm_at,
             estop_at,
+            robot_next: now,
+            robot_dirty: true,
         })
     }
 
@@ -513,19 +588,34 @@ impl World {
         &self.session
     }
 
-    fn next_deadline(&self) -> Duration {
+    fn robot_side_deadline(&self) -> Duration {
         let mut next = self.fanuc.poll_timeout().min(self.robot.next_deadline());
+        let candidates = [
+            self.robot_down[0].next_deadline(),
+            self.robot_down[1].next_deadline(),
+            self.robot_up.next_deadline(),
+            self.alarm_at.map(|(t, _)| t),
+            self.estop_at,
+        ];
+        for t in candidates.into_iter().flatten() {
+            next = next.min(t);
+        }
+        next
+    }
+
+    fn next_deadline(&mut self) -> Duration {
+        if self.robot_dirty {
+            self.robot_next = self.robot_side_deadline();
+            self.robot_dirty = false;
+        }
+        debug_assert_eq!(self.robot_next, self.robot_side_deadline());
+        let mut next = self.robot_next;
         let candidates = [
             self.session.poll_timeout(),
             self.netft.poll_timeout(),
             self.netft_box.next_deadline(),
             self.sensor_down.next_deadline(),
             self.sensor_up.next_deadline(),
-            self.robot_down[0].next_deadline(),
-            self.robot_down[1].next_deadline(),
-            self.robot_up.next_deadline(),
-            self.alarm_at.map(|(t, _)| t),
-            self.estop_at,
         ];
         for t in candidates.into_iter().flatten() {
             next = next.min(t);
@@ -537,8 +627,9 @@ impl World {
     pub fn run(&mut self, sink: &mut dyn TraceSink) -> WorldReport {
         let mut sink = Hashing {
             inner: sink,
-            hash: Fnv::new(),
+            hash: TraceHash::new(),
             items: 0,
+            scratch: Vec::new(),
         };
         let end = Duration::from_secs_f64(self.config.max_sim_s);
         let mut outcome = None;
@@ -560,7 +651,7 @@ impl World {
             outcome,
             sim_s: self.now.as_secs_f64(),
             steps,
-            trace_hash: sink.hash.0,
+            trace_hash: sink.hash.finish(),
             trace_items: sink.items,
             true_max_depth_mm: tissue.true_max_depth_mm(),
             robot_min_z_mm: self.robot_min_z_mm,
@@ -590,22 +681,31 @@ impl World {
         let now = self.now;
         let record_raw = self.config.record_raw;
 
-        // Injected device faults.
-        if let Some((at, code)) = self.alarm_at
-            && now >= at
-        {
-            self.alarm_at = None;
-            self.robot.inject_alarm(now, code);
-        }
-        if let Some(at) = self.estop_at
-            && now >= at
-        {
-            self.estop_at = None;
-            self.robot.inject_estop(now);
+        // The robot side (robot model, Fanuc link and bridge, the robot links) only has work when
+        // one of its deadlines has come or the bridge or link holds something; otherwise every
+        // call below would be a no-op, so they are skipped (most steps are sensor samples).
+        let robot_due =
+            self.robot_next <= now || self.fanuc.has_events() || self.bridge.has_queued();
+        if robot_due {
+            self.robot_dirty = true;
+            // Injected device faults.
+            if let Some((at, code)) = self.alarm_at
+                && now >= at
+            {
+                self.alarm_at = None;
+                self.robot.inject_alarm(now, code);
+            }
+            if let Some(at) = self.estop_at
+                && now >= at
+            {
+                self.estop_at = None;
+                self.robot.inject_estop(now);
+            }
+            // The robot moves.
+            self.robot.advance(now);
         }
 
-        // The robot moves; the probe follows.
-        self.robot.advance(now);
+        // The probe follows (every step: anything that moved the tool shows here).
         let pose = self.robot.tool_position();
         let tip_mm = [
             f64::from(pose.x_mm),
@@ -622,37 +722,44 @@ impl World {
             .source_mut()
             .set_probe(ProbePose { tip_mm, wpr });
 
-        // PC → robot bytes arrive.
-        while let Some(bytes) = self.robot_up.poll_deliver(now) {
-            self.robot.handle_bytes(now, Port::Motion, &bytes);
-        }
-        self.drain_robot(sink);
-        // Robot → PC bytes arrive.
-        for (i, port) in [Port::Motion, Port::State].into_iter().enumerate() {
-            while let Some(bytes) = self.robot_down[i].poll_deliver(now) {
-                if record_raw {
-                    sink.record(
-                        now,
-                        TraceItem::Raw {
-                            link: RawLink::FanucFromRobot,
-                            bytes: &bytes,
-                        },
-                    );
-                }
-                self.fanuc.handle_bytes(now, port, &bytes);
+        if robot_due {
+            // PC → robot bytes arrive.
+            while let Some(bytes) = self.robot_up.poll_deliver(now) {
+                self.robot.handle_bytes(now, Port::Motion, &bytes);
             }
+            self.drain_robot(sink);
+            // Robot → PC bytes arrive.
+            for (i, port) in [Port::Motion, Port::State].into_iter().enumerate() {
+                while let Some(bytes) = self.robot_down[i].poll_deliver(now) {
+                    if record_raw {
+                        sink.record(
+                            now,
+                            TraceItem::Raw {
+                                link: RawLink::FanucFromRobot,
+                                bytes: &bytes,
+                            },
+                        );
+                    }
+                    self.fanuc.handle_bytes(now, port, &bytes);
+                }
+            }
+            if now >= self.fanuc.poll_timeout() {
+                self.fanuc.handle_timeout(now);
+            }
+            self.bridge.pump(now, &mut self.fanuc, &mut self.session);
+            self.drain_bridge(sink);
         }
-        if now >= self.fanuc.poll_timeout() {
-            self.fanuc.handle_timeout(now);
-        }
-        self.bridge.pump(now, &mut self.fanuc, &mut self.session);
-        self.drain_bridge(sink);
 
         // PC → box requests arrive; the box samples the tissue and sends.
         while let Some(bytes) = self.sensor_up.poll_deliver(now) {
             let _ = self.netft_box.handle_rdt_request(now, PC_ADDR, &bytes);
         }
-        while let Some((_, datagram)) = self.netft_box.poll_datagram(now) {
+        // The box advances lazily on every call: when none of its deadlines has come, polling it
+        // changes nothing (the next call catches up), so only poll when one has.
+        while self.netft_box.next_deadline().is_some_and(|t| t <= now) {
+            let Some((_, datagram)) = self.netft_box.poll_datagram(now) else {
+                break;
+            };
             self.sensor_down.send(now, datagram);
         }
         while let Some(datagram) = self.sensor_down.poll_deliver(now) {
@@ -666,6 +773,7 @@ impl World {
                 );
             }
             let _ = self.netft.handle_datagram(now, &datagram);
+            self.netft_box.recycle(datagram);
             self.drain_netft(sink);
         }
         if self.netft.poll_timeout().is_some_and(|t| now >= t) {
@@ -703,6 +811,7 @@ impl World {
                 );
             }
             self.robot_up.send(now, bytes);
+            self.robot_dirty = true;
         }
     }
 
@@ -764,6 +873,7 @@ impl World {
         while let Some(output) = self.session.poll() {
             match output {
                 SessionOutput::Robot(request) => {
+                    self.robot_dirty = true;
                     sink.record(now, TraceItem::Request(&request));
                     self.bridge
                         .request(now, &mut self.fanuc, &mut self.session, request);

@@ -13,7 +13,7 @@
 //! emulator never reads a clock; every random choice comes from its own seeded generator.
 
 use std::cmp::Reverse;
-use std::collections::BinaryHeap;
+use std::collections::{BinaryHeap, VecDeque};
 use std::time::Duration;
 
 use rand::{RngExt, SeedableRng};
@@ -173,7 +173,13 @@ pub struct Netem {
     kind: LinkKind,
     config: NetemConfig,
     rng: ChaCha8Rng,
+    /// Packets in delivery order when they are queued in order (the common case: a constant delay).
+    fifo: VecDeque<Pending>,
+    /// Packets queued out of order (jitter, reorder, duplicates, stalls). Delivery merges both by
+    /// `(at, order)`, so the result is exactly that of one priority queue.
     queue: BinaryHeap<Reverse<Pending>>,
+    /// The fixed delay as a duration (computed once).
+    fixed_delay: Duration,
     order: u64,
     last_stream_at: Duration,
     stats: NetemStats,
@@ -188,8 +194,10 @@ impl Netem {
         config.validate()?;
         Ok(Self {
             kind,
+            fixed_delay: Duration::from_secs_f64(config.delay_ms / 1000.0),
             config,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            fifo: VecDeque::new(),
             queue: BinaryHeap::new(),
             order: 0,
             last_stream_at: Duration::ZERO,
@@ -204,7 +212,7 @@ impl Netem {
 
     /// Packets waiting for delivery.
     pub fn in_flight(&self) -> usize {
-        self.queue.len()
+        self.fifo.len() + self.queue.len()
     }
 
     fn chance(&mut self, probability: f64) -> bool {
@@ -212,16 +220,19 @@ impl Netem {
     }
 
     fn delay(&mut self) -> Duration {
-        let jitter_ms = if self.config.jitter_ms > 0.0 {
-            self.rng.random::<f64>() * self.config.jitter_ms
+        if self.config.jitter_ms > 0.0 {
+            let jitter_ms = self.rng.random::<f64>() * self.config.jitter_ms;
+            Duration::from_secs_f64((self.config.delay_ms + jitter_ms) / 1000.0)
         } else {
-            0.0
-        };
-        Duration::from_secs_f64((self.config.delay_ms + jitter_ms) / 1000.0)
+            self.fixed_delay
+        }
     }
 
     /// The end of the stall covering `at`, if any.
     fn stall_end(&self, at: Duration) -> Option<Duration> {
+        if self.config.stalls.is_empty() {
+            return None;
+        }
         let at_ms = at.as_secs_f64() * 1000.0;
         self.config
             .stalls
@@ -233,7 +244,7 @@ impl Netem {
 
     /// Queues `payload` for `at` (or the end of a stall covering it); returns the delivery time.
     fn enqueue(&mut self, at: Duration, payload: Vec<u8>) -> Duration {
-        if self.queue.len() >= NETEM_QUEUE_CAPACITY {
+        if self.in_flight() >= NETEM_QUEUE_CAPACITY {
             self.stats.lost += 1;
             return at;
         }
@@ -245,12 +256,30 @@ impl Netem {
             None => at,
         };
         self.order += 1;
-        self.queue.push(Reverse(Pending {
+        let pending = Pending {
             at,
             order: self.order,
             payload,
-        }));
+        };
+        // `order` only grows, so a packet due no earlier than the FIFO's last one keeps the FIFO
+        // sorted by `(at, order)`; the rest go to the heap, and delivery merges the two.
+        if self.fifo.back().is_none_or(|last| last.at <= at) {
+            self.fifo.push_back(pending);
+        } else {
+            self.queue.push(Reverse(pending));
+        }
         at
+    }
+
+    /// Whether the earliest packet is the FIFO's front (rather than the heap's top).
+    #[inline]
+    fn fifo_first(&self) -> Option<bool> {
+        match (self.fifo.front(), self.queue.peek()) {
+            (Some(f), Some(Reverse(h))) => Some((f.at, f.order) < (h.at, h.order)),
+            (Some(_), None) => Some(true),
+            (None, Some(_)) => Some(false),
+            (None, None) => None,
+        }
     }
 
     /// Hands `payload` to the link at time `now`.
@@ -297,19 +326,26 @@ impl Netem {
     }
 
     /// The next packet due at or before `now`, if any.
+    #[inline]
     pub fn poll_deliver(&mut self, now: Duration) -> Option<Vec<u8>> {
-        if self.queue.peek().is_some_and(|Reverse(p)| p.at <= now) {
-            let Reverse(pending) = self.queue.pop()?;
-            self.stats.delivered += 1;
-            Some(pending.payload)
-        } else {
-            None
-        }
+        let pending = match self.fifo_first()? {
+            true if self.fifo.front().is_some_and(|p| p.at <= now) => self.fifo.pop_front()?,
+            false if self.queue.peek().is_some_and(|Reverse(p)| p.at <= now) => self.queue.pop()?.0,
+            _ => return None,
+        };
+        self.stats.delivered += 1;
+        Some(pending.payload)
     }
 
     /// When the next packet becomes due.
+    #[inline]
     pub fn next_deadline(&self) -> Option<Duration> {
-        self.queue.peek().map(|Reverse(p)| p.at)
+        let fifo = self.fifo.front().map(|p| p.at);
+        let heap = self.queue.peek().map(|Reverse(p)| p.at);
+        match (fifo, heap) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
     }
 }
 

@@ -6,7 +6,7 @@ use std::time::Duration;
 use mock_hw::netft::ForceSource;
 use mock_hw::phantom::{ContactWrench, Phantom, ProbePosition};
 
-use crate::frames::{SensorMounting, Wpr, Wrench};
+use crate::frames::{OrientedMounting, SensorMounting, Wpr, Wrench};
 
 /// Where the probe is, as the world last saw it (the robot model's true tool pose).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,7 +21,8 @@ pub struct ProbePose {
 #[derive(Debug)]
 pub struct TissueSource {
     phantom: Phantom,
-    mounting: SensorMounting,
+    /// The mounting at the probe's orientation (rotation cached; the tool turns rarely).
+    frame: OrientedMounting,
     /// Phantom origin (the preset's nodule site) in the user frame, millimetres.
     origin_xy_mm: [f64; 2],
     /// The undeformed surface, user-frame z, millimetres.
@@ -45,7 +46,7 @@ impl TissueSource {
     ) -> Self {
         Self {
             phantom,
-            mounting,
+            frame: mounting.oriented(probe.wpr),
             origin_xy_mm,
             surface_z_mm,
             probe,
@@ -63,6 +64,7 @@ impl TissueSource {
     /// The probe moved (the world calls this after advancing the robot model).
     pub fn set_probe(&mut self, probe: ProbePose) {
         self.probe = probe;
+        self.frame.set_tool(probe.wpr);
         self.true_max_depth_mm = self
             .true_max_depth_mm
             .max(self.surface_z_mm - probe.tip_mm[2]);
@@ -108,7 +110,7 @@ impl ForceSource for TissueSource {
                 *f += e;
             }
         }
-        let w = self.mounting.to_sensor(force, self.probe.wpr);
+        let w = self.frame.to_sensor(force);
         let g = self.gauge_offset;
         [
             w.force_n[0] + g.force_n[0],

@@ -342,6 +342,12 @@ pub struct Link {
     last_target: Option<Pose>,
     last_done_seq: i32,
     abandoned_below: i32,
+    /// [`Link::poll_timeout`], recomputed after every call that can move a timer (the world and the
+    /// runner ask for it at every step; it changes at a few events per second).
+    deadline: Duration,
+    /// `peer_timeout_ms` + 1 ms and `reply_timeout_ms` + 1 ms as durations.
+    peer_timeout_after: Duration,
+    reply_timeout_after: Duration,
 }
 
 fn ms(d: Duration) -> u64 {
@@ -351,7 +357,11 @@ fn ms(d: Duration) -> u64 {
 impl Link {
     /// A disarmed link whose connections were established at `now`.
     pub fn new(config: LinkConfig, now: Duration) -> Self {
-        Self {
+        let one_ms = Duration::from_millis(1);
+        let mut link = Self {
+            peer_timeout_after: Duration::from_millis(config.peer_timeout_ms) + one_ms,
+            reply_timeout_after: Duration::from_millis(config.reply_timeout_ms) + one_ms,
+            deadline: now,
             config,
             arm: ArmState::Disarmed,
             decoders: [Decoder::new(), Decoder::new()],
@@ -374,7 +384,9 @@ impl Link {
             last_target: None,
             last_done_seq: -1,
             abandoned_below: 1,
-        }
+        };
+        link.refresh_deadline();
+        link
     }
 
     /// The configuration.
@@ -458,6 +470,11 @@ impl Link {
 
     /// Feed bytes received on `port`.
     pub fn handle_bytes(&mut self, now: Duration, port: Port, bytes: &[u8]) {
+        self.handle_bytes_inner(now, port, bytes);
+        self.refresh_deadline();
+    }
+
+    fn handle_bytes_inner(&mut self, now: Duration, port: Port, bytes: &[u8]) {
         let index = usize::from(port == Port::State);
         if let Some(decoder) = self.decoders.get_mut(index) {
             decoder.feed(bytes);
@@ -482,6 +499,11 @@ impl Link {
 
     /// A (re)connection on `port` at `now`: fresh decoder and liveness timers.
     pub fn handle_connect(&mut self, now: Duration, port: Port) {
+        self.handle_connect_inner(now, port);
+        self.refresh_deadline();
+    }
+
+    fn handle_connect_inner(&mut self, now: Duration, port: Port) {
         let index = usize::from(port == Port::State);
         if let Some(decoder) = self.decoders.get_mut(index) {
             decoder.reset();
@@ -508,6 +530,7 @@ impl Link {
             // Nothing sent on the old connection can be answered any more.
             self.pending.clear();
         }
+        self.refresh_deadline();
     }
 
     fn handle_frame(&mut self, now: Duration, port: Port, frame: Frame) {
@@ -752,6 +775,12 @@ impl Link {
     /// # Errors
     /// [`ArmError::InProgress`] while a RESET awaits its reply.
     pub fn arm(&mut self, now: Duration) -> Result<(), ArmError> {
+        let result = self.arm_inner(now);
+        self.refresh_deadline();
+        result
+    }
+
+    fn arm_inner(&mut self, now: Duration) -> Result<(), ArmError> {
         match self.arm {
             ArmState::Armed { .. } => return Ok(()),
             ArmState::Arming { .. } => return Err(ArmError::InProgress),
@@ -776,6 +805,7 @@ impl Link {
     /// Latch a stop now ([`Fault::StopRequested`]).
     pub fn stop(&mut self, now: Duration) {
         self.latch(now, Fault::StopRequested);
+        self.refresh_deadline();
     }
 
     /// Send a linear move to `target` (in the configured UFRAME/UTOOL) if every gate passes.
@@ -784,6 +814,18 @@ impl Link {
     /// # Errors
     /// See [`MoveError`]; an envelope violation also latches.
     pub fn send_move(
+        &mut self,
+        now: Duration,
+        target: Pose,
+        speed_mm_s: f32,
+        termination: Termination,
+    ) -> Result<i32, MoveError> {
+        let result = self.send_move_inner(now, target, speed_mm_s, termination);
+        self.refresh_deadline();
+        result
+    }
+
+    fn send_move_inner(
         &mut self,
         now: Duration,
         target: Pose,
@@ -853,6 +895,11 @@ impl Link {
 
     /// Process timers due at `now`. Extra calls are no-ops.
     pub fn handle_timeout(&mut self, now: Duration) {
+        self.handle_timeout_inner(now);
+        self.refresh_deadline();
+    }
+
+    fn handle_timeout_inner(&mut self, now: Duration) {
         if now >= self.next_heartbeat_at {
             let hb = Heartbeat {
                 seq: self.next_heartbeat_seq,
@@ -927,20 +974,33 @@ impl Link {
 
     /// The next instant [`Link::handle_timeout`] must be called at.
     pub fn poll_timeout(&self) -> Duration {
-        let timeout = Duration::from_millis(self.config.peer_timeout_ms);
-        let reply_timeout = Duration::from_millis(self.config.reply_timeout_ms);
-        let one_ms = Duration::from_millis(1);
+        debug_assert_eq!(
+            self.deadline,
+            self.compute_deadline(),
+            "stale cached deadline"
+        );
+        self.deadline
+    }
+
+    fn refresh_deadline(&mut self) {
+        self.deadline = self.compute_deadline();
+    }
+
+    fn compute_deadline(&self) -> Duration {
         let mut next = self.next_heartbeat_at;
         if !self.motion_silent_reported {
-            next = next.min(self.last_motion_rx + timeout + one_ms);
+            next = next.min(self.last_motion_rx + self.peer_timeout_after);
         }
         if !self.state_silent_reported {
-            next = next
-                .min(self.status.map_or(self.status_window_start, |(at, _)| at) + timeout + one_ms);
+            next = next.min(
+                self.status.map_or(self.status_window_start, |(at, _)| at)
+                    + self.peer_timeout_after,
+            );
         }
         for p in &self.pending {
-            next = next.min(p.sent_at + reply_timeout + one_ms);
+            next = next.min(p.sent_at + self.reply_timeout_after);
         }
+        let one_ms = Duration::from_millis(1);
         for e in &self.executing {
             next = next.min(e.deadline + one_ms);
         }
@@ -950,6 +1010,11 @@ impl Link {
     /// Next frame (encoded bytes) to write to the motion port (serial: the line).
     pub fn poll_transmit(&mut self) -> Option<Vec<u8>> {
         self.transmit.pop_front()
+    }
+
+    /// Whether [`Link::poll_event`] has something (cheap; drivers use it to skip idle work).
+    pub fn has_events(&self) -> bool {
+        self.events_dropped > 0 || !self.events.is_empty()
     }
 
     /// Next event.

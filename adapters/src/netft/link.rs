@@ -64,12 +64,24 @@ impl Default for LinkConfig {
 impl LinkConfig {
     /// The effective stale bound.
     #[must_use]
-    pub fn stale_bound(&self) -> Duration {
-        self.stale_after.unwrap_or_else(|| {
-            let three_periods =
-                Duration::from_nanos(3_000_000_000 / u64::from(self.rdt_rate_hz.max(1)));
-            three_periods.max(Duration::from_millis(50))
-        })
+    pub const fn stale_bound(&self) -> Duration {
+        match self.stale_after {
+            Some(bound) => bound,
+            None => {
+                let rate_hz = if self.rdt_rate_hz == 0 {
+                    1
+                } else {
+                    self.rdt_rate_hz
+                };
+                let three_periods = Duration::from_nanos(3_000_000_000 / rate_hz as u64);
+                let floor = Duration::from_millis(50);
+                if three_periods.as_nanos() > floor.as_nanos() {
+                    three_periods
+                } else {
+                    floor
+                }
+            }
+        }
     }
 }
 
@@ -340,6 +352,29 @@ pub struct Link {
     tare: Tare,
     bias: [f64; 6],
     latest: Option<Sample>,
+    /// `cfg.stale_bound()`, kept up to date by the setters (asked for at every record).
+    stale_bound: Duration,
+    /// Newtons per force count and newton-metres per torque count of `cfg.scaling` (exactly
+    /// [`Scaling::to_si`]'s factors), kept up to date by [`Link::set_scaling`].
+    si_per_count: [f64; 2],
+}
+
+/// [`Scaling::force_n_per_count`] and [`Scaling::torque_nm_per_count`], as a const fn.
+const fn si_per_count(scaling: &Scaling) -> [f64; 2] {
+    let cpf = if scaling.counts_per_force == 0 {
+        1
+    } else {
+        scaling.counts_per_force
+    };
+    let cpt = if scaling.counts_per_torque == 0 {
+        1
+    } else {
+        scaling.counts_per_torque
+    };
+    [
+        scaling.force_unit.to_newton() / cpf as f64,
+        scaling.torque_unit.to_newton_metre() / cpt as f64,
+    ]
 }
 
 const TRANSMIT_CAPACITY: usize = 8;
@@ -349,6 +384,8 @@ impl Link {
     #[must_use]
     pub fn new(cfg: LinkConfig) -> Self {
         Self {
+            stale_bound: cfg.stale_bound(),
+            si_per_count: si_per_count(&cfg.scaling),
             cfg,
             state: LinkState::Idle,
             transmit: VecDeque::with_capacity(TRANSMIT_CAPACITY),
@@ -382,11 +419,13 @@ impl Link {
     /// Replaces the scaling (after a configuration change on the box).
     pub const fn set_scaling(&mut self, scaling: Scaling) {
         self.cfg.scaling = scaling;
+        self.si_per_count = si_per_count(&scaling);
     }
 
     /// Replaces the expected RDT rate (changes the default stale bound).
     pub const fn set_rdt_rate_hz(&mut self, rate_hz: u32) {
         self.cfg.rdt_rate_hz = rate_hz;
+        self.stale_bound = self.cfg.stale_bound();
     }
 
     /// The state.
@@ -519,7 +558,7 @@ impl Link {
     #[must_use]
     pub fn poll_timeout(&self) -> Option<Time> {
         let stale = match self.state {
-            LinkState::Streaming => self.last_valid_at.map(|t| t + self.cfg.stale_bound()),
+            LinkState::Streaming => self.last_valid_at.map(|t| t + self.stale_bound),
             _ => None,
         };
         let tare = match self.tare {
@@ -554,7 +593,7 @@ impl Link {
         }
         if self.state == LinkState::Streaming
             && let Some(t) = self.last_valid_at
-            && now >= t + self.cfg.stale_bound()
+            && now >= t + self.stale_bound
         {
             self.state = LinkState::Stale;
             self.counters.stale_events += 1;
@@ -691,7 +730,13 @@ impl Link {
                 self.push_event(LinkEvent::Streaming);
             }
         }
-        let raw = self.cfg.scaling.to_si(&rec.counts);
+        // `self.cfg.scaling.to_si(&rec.counts)`, with its two factors computed once.
+        let [per_force, per_torque] = self.si_per_count;
+        let mut raw = [0.0; 6];
+        for (i, (r, c)) in raw.iter_mut().zip(rec.counts).enumerate() {
+            *r = f64::from(c) * if i < 3 { per_force } else { per_torque };
+        }
+        debug_assert_eq!(raw, self.cfg.scaling.to_si(&rec.counts));
         let mut wrench = [0.0; 6];
         for ((w, r), b) in wrench.iter_mut().zip(raw).zip(self.bias) {
             *w = r - b;

@@ -6,11 +6,13 @@
 //!   `now` in; datagrams, replies and [`model::NetFtBox::next_deadline`] out. Every byte goes through
 //!   `adapters::netft::wire`.
 //! - [`source`]: the [`source::ForceSource`] trait (scripted profiles now, the tissue phantom later).
+//! - `noise` (private): the seeded ziggurat normal generator behind the sensor noise.
 //! - [`faults`]: one seeded [`faults::FaultOptions`] struct and the [`faults::Injected`] tally.
 //! - [`server`] (tokio): UDP RDT, TCP 49151 and HTTP loopback servers on 127.0.0.1.
 
 pub mod faults;
 pub mod model;
+mod noise;
 pub mod server;
 pub mod source;
 

@@ -5,8 +5,9 @@
 //! rdt_sequence restarts at 1 on every start request; the stream goes to the address of the last
 //! start request ("last requester wins"). Every byte goes through `adapters::netft::wire`.
 
+use std::cell::Cell;
 use std::cmp::Reverse;
-use std::collections::BinaryHeap;
+use std::collections::{BinaryHeap, VecDeque};
 use std::net::SocketAddr;
 use std::time::Duration;
 
@@ -18,6 +19,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::faults::{FaultOptions, Injected};
+use super::noise::NoiseRng;
 use super::source::ForceSource;
 
 /// A transducer calibration.
@@ -208,6 +210,63 @@ struct InFlight {
     forced: u32,
 }
 
+/// Datagrams waiting for release, ordered by `(release, order)`: a FIFO for the ones queued in
+/// order (every datagram of a box without delay faults) and a heap for the rest, merged on pop, so
+/// the order is exactly that of one priority queue.
+#[derive(Debug, Default)]
+struct ReleaseQueue {
+    fifo: VecDeque<InFlight>,
+    heap: BinaryHeap<Reverse<InFlight>>,
+}
+
+impl ReleaseQueue {
+    fn len(&self) -> usize {
+        self.fifo.len() + self.heap.len()
+    }
+
+    fn push(&mut self, item: InFlight) {
+        // `order` only grows, so an item released no earlier than the FIFO's last keeps it sorted.
+        if self
+            .fifo
+            .back()
+            .is_none_or(|last| last.release <= item.release)
+        {
+            self.fifo.push_back(item);
+        } else {
+            self.heap.push(Reverse(item));
+        }
+    }
+
+    fn fifo_first(&self) -> Option<bool> {
+        match (self.fifo.front(), self.heap.peek()) {
+            (Some(f), Some(Reverse(h))) => Some((f.release, f.order) < (h.release, h.order)),
+            (Some(_), None) => Some(true),
+            (None, Some(_)) => Some(false),
+            (None, None) => None,
+        }
+    }
+
+    fn next_release(&self) -> Option<Duration> {
+        let fifo = self.fifo.front().map(|i| i.release);
+        let heap = self.heap.peek().map(|Reverse(i)| i.release);
+        match (fifo, heap) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
+    /// The earliest item if it is released at or before `now`.
+    fn pop_due(&mut self, now: Duration) -> Option<InFlight> {
+        match self.fifo_first()? {
+            true if self.fifo.front().is_some_and(|i| i.release <= now) => self.fifo.pop_front(),
+            false if self.heap.peek().is_some_and(|Reverse(i)| i.release <= now) => {
+                self.heap.pop().map(|Reverse(i)| i)
+            }
+            _ => None,
+        }
+    }
+}
+
 impl Ord for InFlight {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         (self.release, self.order).cmp(&(other.release, other.order))
@@ -270,16 +329,23 @@ pub struct NetFtBox<S> {
     stream: Option<Stream>,
     stream_ids: u64,
     latched: bool,
-    in_flight: BinaryHeap<Reverse<InFlight>>,
+    in_flight: ReleaseQueue,
     order: u64,
     fault_rng: ChaCha8Rng,
-    noise_rng: ChaCha8Rng,
+    noise_rng: NoiseRng,
     injected: Injected,
     max_released: Option<(u64, u32)>,
     stall_entered: bool,
     reboot_done: bool,
     last_status: Status,
+    /// Datagram buffers handed back with [`NetFtBox::recycle`].
+    spare: Vec<Vec<u8>>,
+    /// The last tick asked of `tick_time` and its time since power-up.
+    tick_memo: Cell<Option<(u64, Duration)>>,
 }
+
+/// Most recycled datagram buffers kept.
+const SPARE_BUFFERS_MAX: usize = 8;
 
 /// Rounds a requested RDT rate as the box does: the output is every n-th internal sample with
 /// n = internal / requested (integer division), so the rate rounds up to internal / n.
@@ -292,10 +358,8 @@ pub fn rounded_rate_hz(internal_rate_hz: u32, requested_hz: u32) -> (u32, u64) {
     (rate, u64::from(n))
 }
 
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
-    let u2: f64 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+fn gaussian(rng: &mut NoiseRng) -> f64 {
+    super::noise::standard_normal(rng)
 }
 
 impl<S: ForceSource> NetFtBox<S> {
@@ -316,7 +380,7 @@ impl<S: ForceSource> NetFtBox<S> {
         };
         Self {
             fault_rng: ChaCha8Rng::seed_from_u64(opts.faults.seed),
-            noise_rng: ChaCha8Rng::seed_from_u64(opts.noise_seed),
+            noise_rng: NoiseRng::seed_from_u64(opts.noise_seed),
             power_on: opts.power_on,
             opts,
             source,
@@ -324,13 +388,15 @@ impl<S: ForceSource> NetFtBox<S> {
             stream: None,
             stream_ids: 0,
             latched: false,
-            in_flight: BinaryHeap::new(),
+            in_flight: ReleaseQueue::default(),
             order: 0,
             injected: Injected::default(),
             max_released: None,
             stall_entered: false,
             reboot_done: false,
             last_status: Status::HEALTHY,
+            spare: Vec::new(),
+            tick_memo: Cell::new(None),
         }
     }
 
@@ -421,14 +487,33 @@ impl<S: ForceSource> NetFtBox<S> {
     /// ft ticks since power-up at `now`.
     fn ticks_at(&self, now: Duration) -> u64 {
         let ns = now.saturating_sub(self.power_on).as_nanos();
-        u64::try_from(ns * u128::from(self.internal_hz()) / 1_000_000_000).unwrap_or(u64::MAX)
+        let hz = self.internal_hz();
+        // 64-bit arithmetic when it cannot overflow (years of model time); 128-bit otherwise.
+        if let Some(product) = u64::try_from(ns).ok().and_then(|ns| ns.checked_mul(hz)) {
+            return product / 1_000_000_000;
+        }
+        u64::try_from(ns * u128::from(hz) / 1_000_000_000).unwrap_or(u64::MAX)
     }
 
     /// Model time of tick `k`.
     fn tick_time(&self, k: u64) -> Duration {
-        let hz = u128::from(self.internal_hz());
-        let ns = (u128::from(k) * 1_000_000_000).div_ceil(hz);
-        self.power_on + Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX))
+        // The same tick is asked for several times per datagram (the deadline, the generation
+        // loop): remember the last answer (relative to power-up, which a reboot moves).
+        if let Some((memo_k, since_power_on)) = self.tick_memo.get()
+            && memo_k == k
+        {
+            return self.power_on + since_power_on;
+        }
+        let hz = self.internal_hz();
+        let since_power_on = match k.checked_mul(1_000_000_000) {
+            Some(product) => Duration::from_nanos(product.div_ceil(hz)),
+            None => {
+                let ns = (u128::from(k) * 1_000_000_000).div_ceil(u128::from(hz));
+                Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX))
+            }
+        };
+        self.tick_memo.set(Some((k, since_power_on)));
+        self.power_on + since_power_on
     }
 
     /// The ft_sequence the box would report at `now`.
@@ -447,14 +532,31 @@ impl<S: ForceSource> NetFtBox<S> {
     }
 
     fn calibration(&self) -> Calibration {
+        self.calibration_ref()
+            .cloned()
+            .unwrap_or_else(Calibration::nano17_si_12_0_12)
+    }
+
+    /// The active calibration, borrowed (`None` only when the box has no calibrations at all).
+    fn calibration_ref(&self) -> Option<&Calibration> {
         let idx = usize::try_from(self.settings.active_config).unwrap_or(0);
         let cal = self.settings.configs.get(idx).map_or(0, |c| c.calibration);
         self.opts
             .calibrations
             .get(usize::try_from(cal).unwrap_or(0))
             .or_else(|| self.opts.calibrations.first())
-            .cloned()
-            .unwrap_or_else(Calibration::nano17_si_12_0_12)
+    }
+
+    /// Sensing ranges and 16-bit scale factors of the active calibration, without cloning it (this
+    /// runs for every sample).
+    fn calibration_limits(&self) -> ([f64; 6], [u16; 6]) {
+        match self.calibration_ref() {
+            Some(c) => (c.range_si, c.scale_factors),
+            None => {
+                let c = Calibration::nano17_si_12_0_12();
+                (c.range_si, c.scale_factors)
+            }
+        }
     }
 
     /// Raw counts (bias removed) and status for time `t`; `noise` adds sensor noise.
@@ -472,9 +574,9 @@ impl<S: ForceSource> NetFtBox<S> {
                 }
             }
         }
-        let cal = self.calibration();
+        let (range_si, scale_factors) = self.calibration_limits();
         let mut saturated = false;
-        for (x, r) in w.iter_mut().zip(cal.range_si) {
+        for (x, r) in w.iter_mut().zip(range_si) {
             if !x.is_finite() {
                 *x = 0.0;
                 saturated = true;
@@ -487,7 +589,7 @@ impl<S: ForceSource> NetFtBox<S> {
         for (c, b) in counts.iter_mut().zip(self.settings.bias_counts) {
             *c = c.wrapping_sub(b);
         }
-        self.check_thresholds(&counts, &cal);
+        self.check_thresholds(&counts, &scale_factors);
         let mut status = 0u32;
         if saturated {
             status |= Status::ERROR_SUMMARY | Status::SATURATION;
@@ -498,14 +600,17 @@ impl<S: ForceSource> NetFtBox<S> {
         (counts, Status(status), saturated)
     }
 
-    fn check_thresholds(&mut self, counts: &[i32; 6], cal: &Calibration) {
+    fn check_thresholds(&mut self, counts: &[i32; 6], scale_factors: &[u16; 6]) {
+        if self.settings.mc_enable == 0 {
+            return;
+        }
         for (i, th) in self.settings.thresholds.iter().enumerate() {
             let Some(th) = th else { continue };
             if self.settings.mc_enable & (1u16 << i) == 0 {
                 continue;
             }
             let axis = usize::from(th.axis.min(5));
-            let sf = i64::from(cal.scale_factors.get(axis).copied().unwrap_or(1));
+            let sf = i64::from(scale_factors.get(axis).copied().unwrap_or(1));
             let limit = i64::from(th.compare_value) * sf;
             let v = i64::from(counts.get(axis).copied().unwrap_or(0));
             let hit = if th.comparison >= 0 {
@@ -589,7 +694,12 @@ impl<S: ForceSource> NetFtBox<S> {
         let Some(mut s) = self.stream.take() else {
             return;
         };
-        let mut records = Vec::with_capacity(s.per_datagram as usize);
+        // Records are encoded straight into a recycled buffer (see [`NetFtBox::recycle`]).
+        let mut bytes = self.spare.pop().unwrap_or_default();
+        bytes.clear();
+        bytes.reserve(s.per_datagram as usize * wire::RDT_RECORD_LEN);
+        let first_rdt = s.next_rdt;
+        let mut n = 0u32;
         let mut saturated = 0u32;
         let mut forced = 0u32;
         for _ in 0..s.per_datagram {
@@ -604,20 +714,20 @@ impl<S: ForceSource> NetFtBox<S> {
                 forced += 1;
             }
             self.last_status = status;
-            records.push(RdtRecord {
+            RdtRecord {
                 rdt_sequence: s.next_rdt,
                 ft_sequence: s.next_tick as u32,
                 status,
                 counts,
-            });
+            }
+            .append_to(&mut bytes);
+            n += 1;
             s.next_rdt = s.next_rdt.wrapping_add(1);
             s.next_tick += s.decimation;
         }
-        let first_rdt = records.first().map_or(0, |r| r.rdt_sequence);
-        let n = records.len() as u32;
+        let first_rdt = if n == 0 { 0 } else { first_rdt };
         self.injected.records_generated += u64::from(n);
         self.injected.datagrams_generated += 1;
-        let bytes = wire::encode_datagram(&records);
         let peer = s.peer;
         let id = s.id;
         let finished = match s.remaining.as_mut() {
@@ -654,7 +764,23 @@ impl<S: ForceSource> NetFtBox<S> {
         forced: u32,
     ) {
         let f = self.opts.faults.clone();
-        let draw: f64 = self.fault_rng.random::<f64>();
+        // With every probability at zero and no jitter the draw picks nothing and the fault
+        // generator serves nothing else: skip it (a quiet box is the common case, at up to 7 kHz).
+        let quiet = f.jitter == Duration::ZERO
+            && [
+                f.drop_probability,
+                f.truncate_probability,
+                f.odd_length_probability,
+                f.duplicate_probability,
+                f.reorder_probability,
+            ]
+            .iter()
+            .all(|p| p.max(0.0) == 0.0);
+        let draw: f64 = if quiet {
+            0.0
+        } else {
+            self.fault_rng.random::<f64>()
+        };
         let mut release = at + f.delay;
         if f.jitter > Duration::ZERO {
             let j = self
@@ -714,10 +840,10 @@ impl<S: ForceSource> NetFtBox<S> {
             self.order += 1;
             copy.order = self.order;
             copy.duplicate = true;
-            self.in_flight.push(Reverse(item));
-            self.in_flight.push(Reverse(copy));
+            self.in_flight.push(item);
+            self.in_flight.push(copy);
         } else {
-            self.in_flight.push(Reverse(item));
+            self.in_flight.push(item);
         }
     }
 
@@ -730,17 +856,20 @@ impl<S: ForceSource> NetFtBox<S> {
         Duration::from_nanos(ns)
     }
 
+    /// Hands back a datagram buffer returned by [`NetFtBox::poll_datagram`] once the caller is done
+    /// with it, so that the next datagrams are encoded without allocating. Optional; at most a few
+    /// buffers are kept.
+    pub fn recycle(&mut self, mut buffer: Vec<u8>) {
+        if self.spare.len() < SPARE_BUFFERS_MAX {
+            buffer.clear();
+            self.spare.push(buffer);
+        }
+    }
+
     /// The next datagram due at or before `now`, with its destination.
     pub fn poll_datagram(&mut self, now: Duration) -> Option<(SocketAddr, Vec<u8>)> {
         self.advance(now);
-        let due = self
-            .in_flight
-            .peek()
-            .is_some_and(|Reverse(i)| i.release <= now);
-        if !due {
-            return None;
-        }
-        let Reverse(item) = self.in_flight.pop()?;
+        let item = self.in_flight.pop_due(now)?;
         self.injected.datagrams_sent += 1;
         if item.valid {
             self.injected.records_sent += u64::from(item.records);
@@ -767,7 +896,7 @@ impl<S: ForceSource> NetFtBox<S> {
     /// The earliest time at which [`NetFtBox::poll_datagram`] returns something (or state changes).
     #[must_use]
     pub fn next_deadline(&self) -> Option<Duration> {
-        let released = self.in_flight.peek().map(|Reverse(i)| i.release);
+        let released = self.in_flight.next_release();
         let stall_end = self.opts.faults.stall.map(|w| w.end());
         let gen_at = self
             .next_generation()

@@ -95,6 +95,10 @@ pub struct Phantom {
     /// Tangential spring deflection, mm.
     shear_mm: (f64, f64),
     wrench: ContactWrench,
+    /// The last elastic evaluation and the bit patterns of the (x, y, depth) it was made at: the
+    /// law is a pure function of the position, and a robot moves its tool at its interpolation
+    /// rate (every 8 ms on an R-J3iB) while the sensor samples at up to 7 kHz.
+    elastic_memo: Option<([u64; 3], ElasticContact)>,
 }
 
 impl Phantom {
@@ -120,6 +124,7 @@ impl Phantom {
             last_xy_mm: None,
             shear_mm: (0.0, 0.0),
             wrench: ContactWrench::default(),
+            elastic_memo: None,
             config,
         })
     }
@@ -196,7 +201,19 @@ impl Phantom {
             y_mm: limit_position(probe.y_mm),
             depth_mm: probe.depth_mm,
         };
-        let contact = self.law.evaluate(probe.x_mm, probe.y_mm, probe.depth_mm);
+        let key = [
+            probe.x_mm.to_bits(),
+            probe.y_mm.to_bits(),
+            probe.depth_mm.to_bits(),
+        ];
+        let contact = match self.elastic_memo {
+            Some((at, contact)) if at == key => contact,
+            _ => {
+                let contact = self.law.evaluate(probe.x_mm, probe.y_mm, probe.depth_mm);
+                self.elastic_memo = Some((key, contact));
+                contact
+            }
+        };
         let fz_n = self.normal_force(dt_s, contact.force_n);
         let (fx_n, fy_n) = self.tangential(probe, &contact, fz_n);
         self.wrench = ContactWrench { fx_n, fy_n, fz_n };
@@ -259,7 +276,8 @@ impl Phantom {
         let mut fx = -k * self.shear_mm.0;
         let mut fy = -k * self.shear_mm.1;
         let limit = self.mu * fz_n;
-        let magnitude = fx.hypot(fy);
+        // Forces here are far from overflow: the plain root is exact enough and much cheaper.
+        let magnitude = (fx * fx + fy * fy).sqrt();
         if magnitude > limit {
             // Slip: the stuck point follows so that the force sits on the friction cone.
             let s = if magnitude > 0.0 {

@@ -67,6 +67,11 @@ impl RobotServer {
         *self.snapshot.borrow()
     }
 
+    /// A receiver of the snapshots, to wait on them without borrowing the server mutably.
+    pub fn watch(&self) -> watch::Receiver<RobotSnapshot> {
+        self.snapshot.clone()
+    }
+
     /// Wait until the snapshot satisfies `pred`; `None` if the server ended.
     pub async fn wait_for(
         &mut self,
