@@ -9,11 +9,18 @@
 //! The world never opens a socket, never reads the clock and draws every random choice from one
 //! printed seed; the runner differs from it only in IO and clock.
 
+pub mod campaign;
+pub mod cellconfig;
+pub mod cli;
+pub mod embedded;
+pub mod experiment;
 pub mod figures;
+pub mod fitar;
+pub mod frames;
 pub mod geometry;
 pub mod glue;
-pub mod frames;
 pub mod recording;
+pub mod runner;
 pub mod safety;
 pub mod session;
 pub mod stats;

@@ -1,5 +1,4 @@
-//! The `palpate` command-line tool.
+//! The `palpate` command-line tool. Usage and exit codes: `docs/cli.md`.
 fn main() {
-    eprintln!("palpate: the CLI arrives with issue 6");
-    std::process::exit(2);
+    std::process::exit(palpate::cli::main());
 }

@@ -1,0 +1,241 @@
+//! `palpate faults`: the fault campaign ([`crate::campaign`]) on every core, its table, its JSON.
+
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::exit;
+use crate::campaign::{CampaignOptions, CampaignReport, Counts, FaultClass, Shard};
+
+/// The command's arguments.
+pub(super) struct FaultsArgs {
+    pub(super) seeds: u32,
+    pub(super) shard: Shard,
+    pub(super) seed: u64,
+    pub(super) classes: Vec<String>,
+    pub(super) threads: Option<usize>,
+    pub(super) out: PathBuf,
+}
+
+/// The `--json` summary on stdout (the full report is the file).
+#[derive(Debug, Serialize)]
+struct FaultsJson<'a> {
+    command: &'static str,
+    campaign_seed: u64,
+    seeds: u32,
+    shard: Shard,
+    scenarios: u64,
+    totals: Counts,
+    by_class: &'a std::collections::BTreeMap<FaultClass, Counts>,
+    report: &'a Path,
+    wall_s: f64,
+    threads: usize,
+    exit_code: i32,
+}
+
+fn parse_classes(names: &[String]) -> Result<Vec<FaultClass>, String> {
+    if names.is_empty() {
+        return Ok(FaultClass::ALL.to_vec());
+    }
+    let mut out = Vec::new();
+    for name in names {
+        let name = name.trim();
+        let class = FaultClass::ALL
+            .iter()
+            .find(|c| c.name() == name)
+            .copied()
+            .ok_or_else(|| {
+                let all: Vec<&str> = FaultClass::ALL.iter().map(|c| c.name()).collect();
+                format!(
+                    "--class {name:?}: unknown class (one of {})",
+                    all.join(", ")
+                )
+            })?;
+        if !out.contains(&class) {
+            out.push(class);
+        }
+    }
+    // Campaign order, whatever the order given: the scenario indices do not depend on it.
+    out.sort();
+    Ok(out)
+}
+
+/// The report's file name: `faults.json`, or `faults-K-of-N.json` for a shard.
+pub(super) fn report_name(shard: Shard) -> String {
+    if shard == Shard::ALL {
+        "faults.json".to_owned()
+    } else {
+        format!("faults-{}-of-{}.json", shard.k, shard.n)
+    }
+}
+
+fn write_report(out: &Path, report: &CampaignReport) -> Result<PathBuf, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let path = out.join(report_name(report.shard));
+    let text = serde_json::to_string_pretty(report).map_err(|e| format!("json: {e}"))?;
+    std::fs::write(&path, text + "\n").map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(path)
+}
+
+/// Prints the table (or the `--json` summary), returns the exit code.
+fn conclude(report: &CampaignReport, path: &Path, wall_s: f64, threads: usize, json: bool) -> i32 {
+    let code = if report.has_violation() {
+        exit::VIOLATION
+    } else {
+        exit::OK
+    };
+    if json {
+        let summary = FaultsJson {
+            command: "faults",
+            campaign_seed: report.campaign_seed,
+            seeds: report.seeds,
+            shard: report.shard,
+            scenarios: report.scenarios.len() as u64,
+            totals: report.totals,
+            by_class: &report.by_class,
+            report: path,
+            wall_s,
+            threads,
+            exit_code: code,
+        };
+        match serde_json::to_string_pretty(&summary) {
+            Ok(text) => println!("{text}"),
+            Err(e) => eprintln!("palpate faults: json: {e}"),
+        }
+    } else {
+        println!(
+            "palpate faults: seed {}, {} seeds per class, shard {}: {} of {} scenarios in {:.1} s on {} threads (simulated time)",
+            report.campaign_seed,
+            report.seeds,
+            report.shard,
+            report.scenarios.len(),
+            report.campaign_scenarios,
+            wall_s,
+            threads
+        );
+        print!("{}", crate::campaign::table(report));
+        for s in report.scenarios.iter().filter(|s| !s.violations.is_empty()) {
+            println!(
+                "VIOLATION #{} {} seed {} {:?} ({}; {}): {}",
+                s.index,
+                s.class,
+                s.seed,
+                s.mode,
+                s.preset,
+                s.fault,
+                s.violations.join("; ")
+            );
+        }
+        println!("report: {}", path.display());
+        if code == exit::VIOLATION {
+            eprintln!(
+                "palpate faults: {} safety violation(s) (exit {code})",
+                report.totals.violation
+            );
+        }
+    }
+    let _ = std::io::stdout().flush();
+    code
+}
+
+/// `palpate faults --merge FILE...`.
+pub(super) fn merge(files: &[PathBuf], out: &Path, json: bool) -> i32 {
+    let started = Instant::now();
+    let mut reports = Vec::with_capacity(files.len());
+    for f in files {
+        let text = match std::fs::read_to_string(f) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("palpate faults --merge: {}: {e}", f.display());
+                return exit::USAGE;
+            }
+        };
+        match serde_json::from_str::<CampaignReport>(&text) {
+            Ok(r) => reports.push(r),
+            Err(e) => {
+                eprintln!(
+                    "palpate faults --merge: {}: not a campaign report: {e}",
+                    f.display()
+                );
+                return exit::USAGE;
+            }
+        }
+    }
+    let report = match crate::campaign::merge(reports) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("palpate faults --merge: {e}");
+            return exit::USAGE;
+        }
+    };
+    let path = match write_report(out, &report) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("palpate faults: {e}");
+            return exit::ERROR;
+        }
+    };
+    conclude(&report, &path, started.elapsed().as_secs_f64(), 1, json)
+}
+
+pub(super) fn faults(args: &FaultsArgs, json: bool) -> i32 {
+    let classes = match parse_classes(&args.classes) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("palpate faults: {e}");
+            return exit::USAGE;
+        }
+    };
+    let options = CampaignOptions {
+        seeds: args.seeds,
+        seed: args.seed,
+        shard: args.shard,
+        classes,
+        threads: args.threads,
+    };
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let bar = (!json && std::io::stderr().is_terminal()).then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} scenarios [{elapsed_precise} < {eta_precise}]",
+        ) {
+            bar.set_style(style);
+        }
+        bar
+    });
+    let progress = |done: u64, total: u64| {
+        if let Some(b) = &bar {
+            b.set_length(total);
+            b.set_position(done);
+        }
+    };
+    let started = Instant::now();
+    let report = match crate::campaign::run(&options, &progress) {
+        Ok(r) => r,
+        Err(e) => {
+            if let Some(b) = &bar {
+                b.finish_and_clear();
+            }
+            eprintln!("palpate faults: {e}");
+            return match e {
+                crate::campaign::CampaignError::Shard { .. }
+                | crate::campaign::CampaignError::Seeds { .. } => exit::USAGE,
+                _ => exit::ERROR,
+            };
+        }
+    };
+    let wall_s = started.elapsed().as_secs_f64();
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let path = match write_report(&args.out, &report) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("palpate faults: {e}");
+            return exit::ERROR;
+        }
+    };
+    conclude(&report, &path, wall_s, threads, json)
+}

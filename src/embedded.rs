@@ -1,0 +1,444 @@
+//! Both emulators in-process, on real sockets, coupled through the tissue phantom.
+//!
+//! The R-J3iB emulator (`mock_hw::robot`) serves the Fanuc motion and state ports; the Net F/T
+//! emulator (`mock_hw::netft`) serves RDT/UDP, TCP 49151 and HTTP. The box's force source is a
+//! [`PhantomSource`]: it reads the robot emulator's **true** tool pose (published on a watch channel
+//! by a relay task that follows the robot server's snapshot), asks the phantom for the tissue's force
+//! on the indenter, turns it into the sensor frame with the configured [`SensorMounting`] and the
+//! tool orientation, and passes it through the Nano17 transducer model (offset, noise, saturation).
+//!
+//! Used by `palpate demo` (everything on 127.0.0.1 port 0) and `palpate mock` (the real ports).
+
+use std::io;
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use adapters::fanuc::wire::Pose;
+use mock_hw::netft::server::{MockClock, SharedModel};
+use mock_hw::netft::{FaultOptions as NetftFaults, ForceSource, NetFtBox, NetFtOptions};
+use mock_hw::phantom::{
+    Load, Phantom, PhantomConfigError, Preset, ProbePosition, Transducer, TransducerConfig,
+};
+use mock_hw::robot::{FaultKnobs, RobotConfig, RobotServer};
+use serde::{Deserialize, Serialize};
+use tokio::sync::{mpsc, watch};
+use tokio::task::JoinHandle;
+
+use crate::cellconfig::CellConfig;
+use crate::frames::{SensorMounting, Wpr};
+use crate::geometry::CellGeometry;
+
+/// Where each emulated endpoint listens (port 0: any free port).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EmulatorAddrs {
+    /// Fanuc motion server (TCP).
+    pub fanuc_motion: SocketAddr,
+    /// Fanuc state server (TCP).
+    pub fanuc_state: SocketAddr,
+    /// Net F/T RDT (UDP).
+    pub netft_rdt: SocketAddr,
+    /// Net F/T command port (TCP).
+    pub netft_tcp: SocketAddr,
+    /// Net F/T web server (HTTP over TCP).
+    pub netft_http: SocketAddr,
+}
+
+impl EmulatorAddrs {
+    /// Every endpoint on 127.0.0.1 port 0.
+    pub fn ephemeral() -> Self {
+        let any: SocketAddr = (std::net::Ipv4Addr::LOCALHOST, 0).into();
+        Self {
+            fanuc_motion: any,
+            fanuc_state: any,
+            netft_rdt: any,
+            netft_tcp: any,
+            netft_http: any,
+        }
+    }
+
+    /// The real ports on 127.0.0.1: 11000, 11002, 49152/udp, 49151, 80.
+    pub fn standard() -> Self {
+        let at = |port| SocketAddr::from((std::net::Ipv4Addr::LOCALHOST, port));
+        Self {
+            fanuc_motion: at(11000),
+            fanuc_state: at(11002),
+            netft_rdt: at(49152),
+            netft_tcp: at(49151),
+            netft_http: at(80),
+        }
+    }
+
+    /// `(name, protocol, address, command-line flag)` of each endpoint, in a stable order.
+    pub fn endpoints(&self) -> [(&'static str, &'static str, SocketAddr, &'static str); 5] {
+        [
+            ("fanuc-motion", "tcp", self.fanuc_motion, "--fanuc"),
+            ("fanuc-state", "tcp", self.fanuc_state, "--fanuc-state"),
+            ("netft-rdt", "udp", self.netft_rdt, "--netft"),
+            ("netft-tcp", "tcp", self.netft_tcp, "--netft-tcp"),
+            ("netft-http", "tcp", self.netft_http, "--netft-http"),
+        ]
+    }
+
+    /// Points a cell configuration at these endpoints.
+    pub fn apply_to(&self, cell: &mut CellConfig) {
+        cell.fanuc.motion = self.fanuc_motion;
+        cell.fanuc.state = self.fanuc_state;
+        cell.netft.box_ip = self.netft_rdt.ip();
+        cell.netft.rdt_port = self.netft_rdt.port();
+        cell.netft.tcp_port = self.netft_tcp.port();
+        cell.netft.http_port = self.netft_http.port();
+    }
+}
+
+/// Faults to inject, as read from `palpate mock --faults FILE` (TOML).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EmulatorFaults {
+    /// Robot emulator knobs (`mock_hw::robot::FaultKnobs`).
+    pub robot: Option<FaultKnobs>,
+    /// Net F/T emulator knobs (`mock_hw::netft::FaultOptions`).
+    pub netft: Option<NetftFaults>,
+}
+
+/// Everything the emulators need.
+#[derive(Debug, Clone)]
+pub struct EmulatorOptions {
+    /// The phantom under the probe.
+    pub preset: Preset,
+    /// Seed of the robot's repeatability noise and the transducer's noise.
+    pub seed: u64,
+    /// Where to listen.
+    pub addrs: EmulatorAddrs,
+    /// Faults.
+    pub faults: EmulatorFaults,
+    /// How the emulated sensor sits on the tool (should match the session's mounting).
+    pub mounting: SensorMounting,
+    /// The RDT output rate the emulated box is configured with.
+    pub rdt_rate_hz: u32,
+    /// The cell geometry: the phantom sits at the site, the emulated KAREL server checks the
+    /// derived envelope.
+    pub geometry: CellGeometry,
+}
+
+impl EmulatorOptions {
+    /// Options matching a cell configuration, on the given addresses.
+    pub fn for_cell(cell: &CellConfig, preset: Preset, seed: u64, addrs: EmulatorAddrs) -> Self {
+        Self {
+            preset,
+            seed,
+            addrs,
+            faults: EmulatorFaults::default(),
+            mounting: cell.session.mounting,
+            rdt_rate_hz: 1000,
+            geometry: cell.geometry,
+        }
+    }
+}
+
+/// Why the emulators did not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EmulatorError {
+    /// An endpoint could not be bound.
+    #[error("{endpoint} {protocol} {addr}: cannot bind: {source}{hint}")]
+    Bind {
+        /// Endpoint name (`fanuc-motion`, `netft-rdt`, …).
+        endpoint: &'static str,
+        /// `tcp` or `udp`.
+        protocol: &'static str,
+        /// The address.
+        addr: SocketAddr,
+        /// The OS error.
+        source: io::Error,
+        /// How to choose another address.
+        hint: String,
+    },
+    /// The phantom preset is invalid (a bug in the preset).
+    #[error("phantom: {0}")]
+    Phantom(#[from] PhantomConfigError),
+}
+
+/// The coupling: the phantom + transducer read the robot's true pose.
+pub struct PhantomSource {
+    pose: watch::Receiver<Pose>,
+    phantom: Phantom,
+    transducer: Transducer,
+    mounting: SensorMounting,
+    origin_xy_mm: [f64; 2],
+    surface_z_mm: f64,
+    last_t_s: f64,
+}
+
+impl std::fmt::Debug for PhantomSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PhantomSource").finish_non_exhaustive()
+    }
+}
+
+impl PhantomSource {
+    /// A source reading poses from `pose`, with the preset's nodule site at the cell's site and the
+    /// undeformed surface at the site's z.
+    pub fn new(
+        pose: watch::Receiver<Pose>,
+        preset: Preset,
+        geometry: &CellGeometry,
+        mounting: SensorMounting,
+        seed: u64,
+    ) -> Result<Self, PhantomConfigError> {
+        Ok(Self {
+            pose,
+            phantom: Phantom::new(preset.phantom_config())?,
+            transducer: Transducer::new(TransducerConfig::NANO17_SI_12_0_12, seed),
+            mounting,
+            origin_xy_mm: [geometry.site_mm[0], geometry.site_mm[1]],
+            surface_z_mm: geometry.site_mm[2],
+            last_t_s: 0.0,
+        })
+    }
+}
+
+impl ForceSource for PhantomSource {
+    fn wrench_at(&mut self, t: Duration) -> [f64; 6] {
+        let t_s = t.as_secs_f64().max(self.last_t_s);
+        self.last_t_s = t_s;
+        let pose = *self.pose.borrow();
+        // The robot's TCP is the indenter's lowest point.
+        let probe = ProbePosition {
+            x_mm: f64::from(pose.x_mm) - self.origin_xy_mm[0],
+            y_mm: f64::from(pose.y_mm) - self.origin_xy_mm[1],
+            depth_mm: self.surface_z_mm - f64::from(pose.z_mm),
+        };
+        let contact = self.phantom.step(t_s, probe);
+        let wpr = Wpr {
+            w_deg: f64::from(pose.w_deg),
+            p_deg: f64::from(pose.p_deg),
+            r_deg: f64::from(pose.r_deg),
+        };
+        // Phantom axes are parallel to the user frame's.
+        let w = self
+            .mounting
+            .to_sensor([contact.fx_n, contact.fy_n, contact.fz_n], wpr);
+        let load = Load {
+            force_n: w.force_n,
+            torque_nmm: w.torque_nm.map(|v| v * 1000.0),
+        };
+        let r = self.transducer.sample(t_s, &load);
+        [
+            r.force_n[0],
+            r.force_n[1],
+            r.force_n[2],
+            r.torque_nmm[0] / 1000.0,
+            r.torque_nmm[1] / 1000.0,
+            r.torque_nmm[2] / 1000.0,
+        ]
+    }
+}
+
+enum RobotControl {
+    Shutdown,
+}
+
+/// The running emulators. Dropping it stops the Net F/T servers; call [`Emulators::shutdown`] to
+/// stop everything and wait.
+#[derive(Debug)]
+pub struct Emulators {
+    addrs: EmulatorAddrs,
+    robot_control: mpsc::Sender<RobotControl>,
+    relay: Option<JoinHandle<()>>,
+    netft_shutdown: watch::Sender<bool>,
+    netft_tasks: Vec<JoinHandle<()>>,
+    netft_model: SharedModel,
+    pose: watch::Receiver<Pose>,
+}
+
+impl std::fmt::Debug for RobotControl {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Shutdown")
+    }
+}
+
+fn bind_hint(addr: SocketAddr, flag: &str, source: &io::Error) -> String {
+    let mut hint = format!(
+        "; choose another address with {flag} ADDR (e.g. {flag} 127.0.0.1:0 for any free port)"
+    );
+    if addr.port() < 1024 && source.kind() == io::ErrorKind::PermissionDenied {
+        hint.push_str(&format!(
+            "; port {} needs privilege (root or CAP_NET_BIND_SERVICE)",
+            addr.port()
+        ));
+    }
+    hint
+}
+
+fn bind_error(
+    endpoint: &'static str,
+    protocol: &'static str,
+    addr: SocketAddr,
+    flag: &str,
+    source: io::Error,
+) -> EmulatorError {
+    let hint = bind_hint(addr, flag, &source);
+    EmulatorError::Bind {
+        endpoint,
+        protocol,
+        addr,
+        source,
+        hint,
+    }
+}
+
+/// The robot emulator's configuration for a cell: home at the start pose, the derived envelope.
+pub fn robot_config(geometry: &CellGeometry, seed: u64) -> RobotConfig {
+    let [x, y, z] = geometry.start_mm();
+    RobotConfig {
+        envelope: geometry.envelope(),
+        home: Pose::new(x as f32, y as f32, z as f32, 180.0, 0.0, 0.0),
+        seed,
+        ..RobotConfig::default()
+    }
+}
+
+impl Emulators {
+    /// Binds every endpoint and starts serving.
+    pub async fn spawn(options: EmulatorOptions) -> Result<Self, EmulatorError> {
+        let addrs = options.addrs;
+        let ends = addrs.endpoints();
+        // Probe the robot's two listeners first so that a failure names the right one.
+        for (name, protocol, addr, flag) in &ends[..2] {
+            if addr.port() != 0 {
+                std::net::TcpListener::bind(addr)
+                    .map_err(|e| bind_error(name, protocol, *addr, flag, e))?;
+            }
+        }
+        let robot = robot_config(&options.geometry, options.seed);
+        let knobs = options.faults.robot.unwrap_or_default();
+        let (server, robot_addrs) =
+            mock_hw::robot::spawn_tcp(robot, knobs, addrs.fanuc_motion, addrs.fanuc_state)
+                .await
+                .map_err(|e| bind_error("fanuc-motion", "tcp", addrs.fanuc_motion, "--fanuc", e))?;
+        let (pose_tx, pose_rx) = watch::channel(server.snapshot().pose);
+        let (control_tx, control_rx) = mpsc::channel(4);
+        let relay = tokio::spawn(relay(server, pose_tx, control_rx));
+
+        let source = PhantomSource::new(
+            pose_rx.clone(),
+            options.preset,
+            &options.geometry,
+            options.mounting,
+            options.seed,
+        )?;
+        let netft_options = NetFtOptions {
+            rdt_rate_hz: options.rdt_rate_hz,
+            // The transducer model adds the Nano17's noise; the box adds none of its own.
+            noise_force_n: 0.0,
+            noise_torque_nm: 0.0,
+            noise_seed: options.seed,
+            faults: options.faults.netft.clone().unwrap_or_default(),
+            ..NetFtOptions::default()
+        };
+        let model = SharedModel::new(NetFtBox::new(netft_options, Box::new(source)));
+        let clock = MockClock::start();
+        let (shutdown_tx, shutdown_rx) = watch::channel(false);
+        let mut tasks = Vec::new();
+        let (rdt, t) = mock_hw::netft::spawn_udp(
+            model.clone(),
+            clock,
+            addrs.netft_rdt,
+            shutdown_rx.clone(),
+            None,
+        )
+        .await
+        .map_err(|e| bind_error("netft-rdt", "udp", addrs.netft_rdt, "--netft", e))?;
+        tasks.push(t);
+        let (tcp, t) =
+            mock_hw::netft::spawn_tcp(model.clone(), clock, addrs.netft_tcp, shutdown_rx.clone())
+                .await
+                .map_err(|e| bind_error("netft-tcp", "tcp", addrs.netft_tcp, "--netft-tcp", e))?;
+        tasks.push(t);
+        let (http, t) =
+            mock_hw::netft::spawn_http(model.clone(), clock, addrs.netft_http, shutdown_rx)
+                .await
+                .map_err(|e| {
+                    bind_error("netft-http", "tcp", addrs.netft_http, "--netft-http", e)
+                })?;
+        tasks.push(t);
+        Ok(Self {
+            addrs: EmulatorAddrs {
+                fanuc_motion: robot_addrs.motion,
+                fanuc_state: robot_addrs.state,
+                netft_rdt: rdt,
+                netft_tcp: tcp,
+                netft_http: http,
+            },
+            robot_control: control_tx,
+            relay: Some(relay),
+            netft_shutdown: shutdown_tx,
+            netft_tasks: tasks,
+            netft_model: model,
+            pose: pose_rx,
+        })
+    }
+
+    /// The bound addresses.
+    pub fn addrs(&self) -> EmulatorAddrs {
+        self.addrs
+    }
+
+    /// The robot's true tool pose now.
+    pub fn true_pose(&self) -> Pose {
+        *self.pose.borrow()
+    }
+
+    /// What the Net F/T emulator injected so far.
+    pub fn netft_injected(&self) -> mock_hw::netft::Injected {
+        *self.netft_model.lock().injected()
+    }
+
+    /// Stops every server and waits for them.
+    pub async fn shutdown(mut self) {
+        let _ = self.robot_control.send(RobotControl::Shutdown).await;
+        if let Some(relay) = self.relay.take() {
+            let _ = relay.await;
+        }
+        let _ = self.netft_shutdown.send(true);
+        for t in self.netft_tasks.drain(..) {
+            let _ = t.await;
+        }
+    }
+}
+
+impl Drop for Emulators {
+    fn drop(&mut self) {
+        let _ = self.netft_shutdown.send(true);
+        if let Some(relay) = &self.relay {
+            relay.abort();
+        }
+    }
+}
+
+/// Follows the robot server's snapshot and republishes the true pose for the phantom.
+async fn relay(
+    mut server: RobotServer,
+    pose: watch::Sender<Pose>,
+    mut control: mpsc::Receiver<RobotControl>,
+) {
+    let mut last = server.snapshot().pose;
+    loop {
+        let current = last;
+        tokio::select! {
+            snap = server.wait_for(move |s| s.pose != current) => match snap {
+                Some(s) => {
+                    last = s.pose;
+                    pose.send_replace(s.pose);
+                }
+                None => return,
+            },
+            c = control.recv() => match c {
+                Some(RobotControl::Shutdown) | None => {
+                    server.shutdown().await;
+                    return;
+                }
+            },
+        }
+    }
+}

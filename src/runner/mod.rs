@@ -1,0 +1,778 @@
+//! The real-time runner: one tokio `select!` loop driving the [`Session`], the [`FanucBridge`] and the
+//! **pure** link state machines (`adapters::fanuc::link::Link`, `adapters::netft::link::Link`) over
+//! real sockets or a serial line. It does only the IO: bytes read go to `link.handle_bytes` /
+//! `handle_datagram`, `poll_transmit` output is written, and the loop sleeps until the earliest
+//! deadline of the session and both links. Everything else — tare, frames, safety monitor, the
+//! controller, the glue — is the same code the virtual-time world runs.
+//!
+//! Every item goes to a [`TraceSink`] (the recorder, the figure collector).
+//!
+//! Ctrl-C (SIGINT) during a trial tells the session the robot must stop (`on_robot_fault` with
+//! "operator interrupt"): the controller ends, the retract is commanded and awaited (at most
+//! [`INTERRUPT_RETRACT_S`]); a second Ctrl-C latches a stop at once.
+
+pub mod stats;
+
+use std::io;
+use std::net::SocketAddr;
+use std::pin::Pin;
+use std::time::Duration;
+
+use adapters::fanuc::link::{Fault as FanucFault, Link as FanucLink, Port};
+use adapters::fanuc::wire::{CartState, RobotStatus};
+use adapters::netft::config::DeviceConfig;
+use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig, LinkEvent, Sample};
+use adapters::netft::transport::{TransportConfig, discover_config, rdt_socket};
+use controller::{Event, Mode, Phase};
+use serde::Serialize;
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::net::{TcpStream, UdpSocket};
+use tokio::time::Instant;
+
+use crate::cellconfig::CellConfig;
+use crate::glue::{FanucBridge, GlueNote, netft_event};
+use crate::recording::RawLink;
+use crate::session::{
+    RobotRequest, Session, SessionConfig, SessionError, SessionEvent, SessionOutcome, SessionOutput,
+};
+use crate::trace::{TraceItem, TraceSink};
+
+pub use stats::LoopStats;
+
+/// How long the retract may take after Ctrl-C before the runner latches a stop and gives up.
+pub const INTERRUPT_RETRACT_S: f64 = 20.0;
+/// Largest number of datagrams read in one batch before the loop looks at anything else.
+const DRAIN_BATCH_MAX: usize = 256;
+/// Rounds of pump → outputs → requests per service pass (a request can produce events at once).
+const SERVICE_ROUNDS_MAX: usize = 8;
+
+/// A byte stream to the robot (TCP or serial).
+pub trait RobotStream: AsyncRead + AsyncWrite + Unpin + Send {}
+impl<T: AsyncRead + AsyncWrite + Unpin + Send> RobotStream for T {}
+
+type BoxedStream = Pin<Box<dyn RobotStream>>;
+
+/// Why the runner could not connect or run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RunnerError {
+    /// A device endpoint could not be reached.
+    #[error("{endpoint} {addr}: {source}")]
+    Connect {
+        /// Which endpoint (`fanuc-motion`, `fanuc-state`, `fanuc-serial`).
+        endpoint: &'static str,
+        /// The address or path.
+        addr: String,
+        /// The cause.
+        source: io::Error,
+    },
+    /// The Net F/T box's configuration could not be read or its socket set up.
+    #[error("net f/t: {0}")]
+    Netft(#[from] adapters::netft::transport::TransportError),
+    /// The session refused its configuration.
+    #[error("session: {0}")]
+    Session(#[from] SessionError),
+}
+
+impl RunnerError {
+    /// True for failures of a device or the network (as opposed to a bad configuration).
+    pub fn is_device_fault(&self) -> bool {
+        !matches!(self, Self::Session(_))
+    }
+}
+
+/// What happened to wake the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Wake {
+    Datagrams { arrived: Instant },
+    Robot,
+    Timer,
+    Interrupt,
+}
+
+enum Read {
+    Udp(io::Result<usize>),
+    Motion(io::Result<usize>),
+    State(io::Result<usize>),
+    Timer,
+    Interrupt,
+}
+
+/// A live connection to a cell: the robot stream(s), the RDT socket and both pure links.
+pub struct Connection {
+    epoch: Instant,
+    fanuc: FanucLink,
+    motion: Option<Pin<Box<dyn RobotStream>>>,
+    state: Option<Pin<Box<dyn RobotStream>>>,
+    netft: NetftLink,
+    udp: UdpSocket,
+    device: DeviceConfig,
+    rcvbuf_granted_bytes: usize,
+    motion_buf: Vec<u8>,
+    state_buf: Vec<u8>,
+    udp_buf: Vec<u8>,
+    sigint: Option<tokio::signal::unix::Signal>,
+    stats: LoopStats,
+    latest_sample: Option<Sample>,
+    last_arrival: Option<Instant>,
+    netft_notes: Vec<String>,
+    fanuc_events: Vec<String>,
+}
+
+impl std::fmt::Debug for Connection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Connection")
+            .field("device", &self.device)
+            .finish_non_exhaustive()
+    }
+}
+
+/// What a probe of the cell found (`run` without `--arm`, `check`).
+#[derive(Debug, Clone, Serialize)]
+pub struct ProbeReport {
+    /// The Net F/T configuration in use (calibration scaling, rate, source).
+    pub netft_config: DeviceConfig,
+    /// Granted UDP receive buffer, bytes.
+    pub rcvbuf_granted_bytes: usize,
+    /// Force samples received during the probe.
+    pub samples: u64,
+    /// Measured sample rate, Hz.
+    pub sample_rate_hz: f64,
+    /// The newest sample's wrench (sensor frame, N and N·m).
+    pub latest_wrench: Option<[f64; 6]>,
+    /// The newest sample's status word.
+    pub latest_status: Option<u32>,
+    /// The robot's latest STATUS.
+    #[serde(skip)]
+    pub robot_status: Option<RobotStatus>,
+    /// Whether the robot allows motion.
+    pub robot_allows_motion: Option<bool>,
+    /// The robot's reported tool position, mm, and orientation, degrees.
+    pub robot_pose: Option<[f64; 6]>,
+    /// The Fanuc link's latched fault, if any (text).
+    pub fanuc_latched: Option<String>,
+    /// Net F/T warnings and faults seen.
+    pub netft_notes: Vec<String>,
+    /// How long the probe took, seconds.
+    pub elapsed_s: f64,
+}
+
+impl ProbeReport {
+    /// True when both devices answered and the robot allows motion.
+    pub fn healthy(&self) -> bool {
+        self.samples > 0 && self.robot_allows_motion == Some(true)
+    }
+}
+
+/// How one trial ended, and its loop statistics.
+#[derive(Debug, Clone)]
+pub struct TrialResult {
+    /// The mode run.
+    pub mode: Mode,
+    /// The session's outcome (None: the runner gave up, e.g. a second Ctrl-C).
+    pub outcome: Option<SessionOutcome>,
+    /// Ctrl-C was pressed.
+    pub interrupted: bool,
+    /// Real seconds from the session's start to its end.
+    pub duration_s: f64,
+    /// Force samples delivered to the session.
+    pub samples: u64,
+    /// Faults and warnings seen (link latches, sensor warnings, safety violation).
+    pub faults: Vec<String>,
+    /// Latency and jitter figures.
+    pub stats: LoopStats,
+    /// The last robot request (for checks: a retract after an interrupt).
+    pub last_request: Option<RobotRequest>,
+}
+
+/// Something that watches a trial's progress (a spinner).
+pub trait Progress {
+    /// The controller entered `phase` at `elapsed` since the trial began.
+    fn phase(&mut self, mode: Mode, phase: Phase, elapsed: Duration);
+}
+
+/// A progress sink that shows nothing.
+#[derive(Debug, Default)]
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn phase(&mut self, _mode: Mode, _phase: Phase, _elapsed: Duration) {}
+}
+
+async fn read_opt(
+    stream: &mut Option<Pin<Box<dyn RobotStream>>>,
+    buf: &mut [u8],
+) -> io::Result<usize> {
+    match stream.as_mut() {
+        Some(s) => s.read(buf).await,
+        None => std::future::pending().await,
+    }
+}
+
+async fn interrupt(sig: &mut Option<tokio::signal::unix::Signal>) {
+    match sig.as_mut() {
+        Some(s) => {
+            if s.recv().await.is_none() {
+                std::future::pending::<()>().await;
+            }
+        }
+        None => std::future::pending().await,
+    }
+}
+
+async fn connect_tcp(
+    endpoint: &'static str,
+    addr: SocketAddr,
+    timeout: Duration,
+) -> Result<TcpStream, RunnerError> {
+    let err = |source| RunnerError::Connect {
+        endpoint,
+        addr: addr.to_string(),
+        source,
+    };
+    let stream = tokio::time::timeout(timeout, TcpStream::connect(addr))
+        .await
+        .map_err(|_| err(io::Error::new(io::ErrorKind::TimedOut, "connect timed out")))?
+        .map_err(err)?;
+    stream.set_nodelay(true).map_err(err)?;
+    Ok(stream)
+}
+
+fn mode_name(mode: Mode) -> &'static str {
+    match mode {
+        Mode::Static => "static",
+        _ => "autonomous",
+    }
+}
+
+impl Connection {
+    /// Connects to the robot (TCP or serial) and the Net F/T box (configuration discovery over HTTP
+    /// or TCP READCALINFO, then the RDT socket) and starts the RDT stream. Nothing moves.
+    pub async fn connect(cell: &CellConfig) -> Result<Self, RunnerError> {
+        let timeout = Duration::from_millis(cell.fanuc.connect_timeout_ms);
+        let (motion, state): (BoxedStream, Option<BoxedStream>) = if cell.fanuc.serial.is_empty() {
+            let motion = connect_tcp("fanuc-motion", cell.fanuc.motion, timeout).await?;
+            let state = connect_tcp("fanuc-state", cell.fanuc.state, timeout).await?;
+            (Box::pin(motion), Some(Box::pin(state)))
+        } else {
+            use tokio_serial::SerialPortBuilderExt;
+            let line = tokio_serial::new(&cell.fanuc.serial, cell.fanuc.baud_rate)
+                .open_native_async()
+                .map_err(|e| RunnerError::Connect {
+                    endpoint: "fanuc-serial",
+                    addr: cell.fanuc.serial.clone(),
+                    source: io::Error::other(e.to_string()),
+                })?;
+            (Box::pin(line), None)
+        };
+        let mut transport = TransportConfig::new(cell.netft.box_ip);
+        transport.rdt_port = cell.netft.rdt_port;
+        transport.tcp_port = cell.netft.tcp_port;
+        transport.http_port = cell.netft.http_port;
+        transport.rcvbuf_bytes = cell.netft.rcvbuf_bytes;
+        transport.config_timeout = Duration::from_millis(cell.netft.config_timeout_ms);
+        let device = discover_config(&transport).await?;
+        let (udp, granted) = rdt_socket(
+            SocketAddr::new(cell.netft.box_ip, cell.netft.rdt_port),
+            cell.netft.rcvbuf_bytes,
+        )?;
+        let epoch = Instant::now();
+        let netft = NetftLink::new(NetftLinkConfig {
+            scaling: device.scaling,
+            rdt_rate_hz: device.rdt_rate_hz,
+            stale_after: Some(Duration::from_millis(cell.netft.stale_after_ms)),
+            ..NetftLinkConfig::default()
+        });
+        let fanuc = FanucLink::new(cell.fanuc.link_config(&cell.geometry), Duration::ZERO);
+        let sigint = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok();
+        let mut conn = Self {
+            epoch,
+            fanuc,
+            motion: Some(motion),
+            state,
+            netft,
+            udp,
+            device,
+            rcvbuf_granted_bytes: granted,
+            motion_buf: vec![0; 4096],
+            state_buf: vec![0; 4096],
+            udp_buf: vec![0; 65_536],
+            sigint,
+            stats: LoopStats::default(),
+            latest_sample: None,
+            last_arrival: None,
+            netft_notes: Vec::new(),
+            fanuc_events: Vec::new(),
+        };
+        let now = conn.now();
+        conn.netft.start(now);
+        Ok(conn)
+    }
+
+    /// Time since the connection's epoch (the runner's clock).
+    pub fn now(&self) -> Duration {
+        self.epoch.elapsed()
+    }
+
+    /// The Net F/T configuration in use.
+    pub fn netft_config(&self) -> &DeviceConfig {
+        &self.device
+    }
+
+    /// The Fanuc link (read-only).
+    pub fn fanuc_link(&self) -> &FanucLink {
+        &self.fanuc
+    }
+
+    /// Waits for one IO event or the earliest deadline, and feeds what arrived to the pure links.
+    async fn wait(&mut self, sink: &mut dyn TraceSink, deadline: Option<Duration>) -> Wake {
+        let mut at = self.fanuc.poll_timeout();
+        for d in [self.netft.poll_timeout(), deadline].into_iter().flatten() {
+            at = at.min(d);
+        }
+        let sleep_until = self.epoch + at;
+        let read = tokio::select! {
+            biased;
+            () = interrupt(&mut self.sigint) => Read::Interrupt,
+            r = self.udp.recv(&mut self.udp_buf) => Read::Udp(r),
+            r = read_opt(&mut self.motion, &mut self.motion_buf) => Read::Motion(r),
+            r = read_opt(&mut self.state, &mut self.state_buf) => Read::State(r),
+            () = tokio::time::sleep_until(sleep_until) => Read::Timer,
+        };
+        match read {
+            Read::Interrupt => Wake::Interrupt,
+            Read::Timer => Wake::Timer,
+            Read::Udp(first) => {
+                let arrived = Instant::now();
+                if let Some(last) = self.last_arrival.replace(arrived) {
+                    self.stats
+                        .datagram_gap(arrived.saturating_duration_since(last));
+                }
+                let mut result = first;
+                let mut batch = 0;
+                loop {
+                    match result {
+                        Ok(n) => {
+                            let now = self.now();
+                            let bytes = self.udp_buf.get(..n).unwrap_or_default();
+                            sink.record(
+                                now,
+                                TraceItem::Raw {
+                                    link: RawLink::NetftFromBox,
+                                    bytes,
+                                },
+                            );
+                            // Malformed datagrams are counted and reported by the link.
+                            let _ = self.netft.handle_datagram(now, bytes);
+                            self.stats.datagrams += 1;
+                        }
+                        Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+                        Err(e) => {
+                            // ConnectionRefused (the box's port closed) and the like: the link's
+                            // staleness watchdog and start retries handle the consequences.
+                            self.stats.socket_errors += 1;
+                            tracing::debug!(error = %e, "RDT receive");
+                            break;
+                        }
+                    }
+                    batch += 1;
+                    if batch >= DRAIN_BATCH_MAX {
+                        break;
+                    }
+                    result = self.udp.try_recv(&mut self.udp_buf);
+                }
+                self.stats.max_drain_batch = self.stats.max_drain_batch.max(batch);
+                Wake::Datagrams { arrived }
+            }
+            Read::Motion(r) => {
+                self.robot_bytes(sink, Port::Motion, r);
+                Wake::Robot
+            }
+            Read::State(r) => {
+                self.robot_bytes(sink, Port::State, r);
+                Wake::Robot
+            }
+        }
+    }
+
+    fn robot_bytes(&mut self, sink: &mut dyn TraceSink, port: Port, read: io::Result<usize>) {
+        let now = self.now();
+        match read {
+            Ok(n) if n > 0 => {
+                let buf = match port {
+                    Port::Motion => &self.motion_buf,
+                    Port::State => &self.state_buf,
+                };
+                let bytes = buf.get(..n).unwrap_or_default();
+                sink.record(
+                    now,
+                    TraceItem::Raw {
+                        link: RawLink::FanucFromRobot,
+                        bytes,
+                    },
+                );
+                self.fanuc.handle_bytes(now, port, bytes);
+            }
+            _ => {
+                match port {
+                    Port::Motion => self.motion = None,
+                    Port::State => self.state = None,
+                }
+                self.fanuc.handle_disconnect(now, port);
+            }
+        }
+    }
+
+    /// Writes what both links want to send.
+    async fn flush(&mut self, sink: &mut dyn TraceSink) {
+        while let Some(bytes) = self.fanuc.poll_transmit() {
+            let now = self.now();
+            sink.record(
+                now,
+                TraceItem::Raw {
+                    link: RawLink::FanucToRobot,
+                    bytes: &bytes,
+                },
+            );
+            let Some(m) = self.motion.as_mut() else {
+                continue;
+            };
+            let ok = m.write_all(&bytes).await.is_ok() && m.flush().await.is_ok();
+            if !ok {
+                self.motion = None;
+                self.fanuc
+                    .handle_disconnect(self.epoch.elapsed(), Port::Motion);
+            }
+        }
+        while let Some(request) = self.netft.poll_transmit() {
+            let now = self.now();
+            sink.record(
+                now,
+                TraceItem::Raw {
+                    link: RawLink::NetftToBox,
+                    bytes: &request,
+                },
+            );
+            if let Err(e) = self.udp.send(&request).await {
+                self.stats.socket_errors += 1;
+                tracing::debug!(error = %e, "RDT send");
+            }
+        }
+    }
+
+    fn link_timers(&mut self, now: Duration) {
+        if now >= self.fanuc.poll_timeout() {
+            self.fanuc.handle_timeout(now);
+        }
+        if self.netft.poll_timeout().is_some_and(|t| t <= now) {
+            self.netft.handle_timeout(now);
+        }
+    }
+
+    /// Pumps both links without a session: keeps the latest sample, notes faults.
+    async fn service_idle(&mut self, sink: &mut dyn TraceSink) {
+        let now = self.now();
+        self.link_timers(now);
+        while let Some(event) = self.netft.poll_event() {
+            match event {
+                LinkEvent::Sample(s) => {
+                    self.latest_sample = Some(s);
+                    self.stats.idle_samples += 1;
+                }
+                LinkEvent::Streaming => {}
+                other => {
+                    if self.netft_notes.len() < 64 {
+                        self.netft_notes.push(format!("{other:?}"));
+                    }
+                }
+            }
+        }
+        while let Some(event) = self.fanuc.poll_event() {
+            if self.fanuc_events.len() < 64 {
+                self.fanuc_events.push(format!("{event:?}"));
+            }
+        }
+        let _ = &sink;
+        self.flush(sink).await;
+    }
+
+    /// Watches both devices for up to `timeout` without moving anything: waits for a STATUS, a
+    /// CART_STATE and force samples.
+    pub async fn probe(&mut self, sink: &mut dyn TraceSink, timeout: Duration) -> ProbeReport {
+        let start = self.now();
+        let until = start + timeout;
+        let first_samples = self.stats.idle_samples;
+        let mut enough_at: Option<Duration> = None;
+        loop {
+            self.service_idle(sink).await;
+            let now = self.now();
+            let robot_seen =
+                self.fanuc.latest_status().is_some() && self.fanuc.latest_state().is_some();
+            let samples = self.stats.idle_samples - first_samples;
+            if robot_seen && samples >= 1 && enough_at.is_none() {
+                // Collect a little longer to measure the rate.
+                enough_at = Some(now + Duration::from_millis(250));
+            }
+            if now >= until || enough_at.is_some_and(|t| now >= t) {
+                break;
+            }
+            let deadline = enough_at.unwrap_or(until).min(until);
+            if self.wait(sink, Some(deadline)).await == Wake::Interrupt {
+                break;
+            }
+        }
+        let elapsed = self.now().saturating_sub(start);
+        let samples = self.stats.idle_samples - first_samples;
+        let status = self.fanuc.latest_status().map(|(_, s)| s);
+        let state: Option<CartState> = self.fanuc.latest_state().map(|(_, s)| s);
+        ProbeReport {
+            netft_config: self.device.clone(),
+            rcvbuf_granted_bytes: self.rcvbuf_granted_bytes,
+            samples,
+            sample_rate_hz: if elapsed.as_secs_f64() > 0.0 {
+                samples as f64 / elapsed.as_secs_f64()
+            } else {
+                0.0
+            },
+            latest_wrench: self.latest_sample.map(|s| s.wrench),
+            latest_status: self.latest_sample.map(|s| s.status.0),
+            robot_status: status,
+            robot_allows_motion: status.map(|s| s.allows_motion()),
+            robot_pose: state.map(|s| {
+                let p = s.pose;
+                [p.x_mm, p.y_mm, p.z_mm, p.w_deg, p.p_deg, p.r_deg].map(f64::from)
+            }),
+            fanuc_latched: self.fanuc.latched().map(ToString::to_string),
+            netft_notes: self.netft_notes.clone(),
+            elapsed_s: elapsed.as_secs_f64(),
+        }
+    }
+
+    /// Runs one trial to its end (or until interrupted) and returns how it ended. The links stay
+    /// up for the next trial.
+    pub async fn run_trial(
+        &mut self,
+        config: &SessionConfig,
+        mode: Mode,
+        sink: &mut dyn TraceSink,
+        progress: &mut dyn Progress,
+    ) -> Result<TrialResult, RunnerError> {
+        let t0 = self.now();
+        let mut trial = Trial {
+            session: Session::new(config.clone(), mode, t0)?,
+            bridge: FanucBridge::new(),
+            outcome: None,
+            samples: 0,
+            faults: Vec::new(),
+            last_request: None,
+            moved_this_pass: false,
+            iteration_at: Vec::new(),
+        };
+        self.stats = LoopStats::default();
+        trial.bridge.start(t0, &mut self.fanuc);
+        let started = Instant::now();
+        let mut interrupted = false;
+        let mut give_up_at: Option<Duration> = None;
+        // A backstop far beyond the controller's own limit, in case a device never answers.
+        let backstop = t0 + Duration::from_secs_f64(config.controller.limits.max_trial_s + 120.0);
+        let mut arrival: Option<Instant> = None;
+        loop {
+            trial.moved_this_pass = false;
+            self.service(&mut trial, sink, mode, t0, progress).await;
+            if let (Some(arrived), true) = (arrival.take(), trial.moved_this_pass) {
+                self.stats.push_latency(arrived.elapsed());
+            }
+            if trial.outcome.is_some() {
+                break;
+            }
+            let now = self.now();
+            if give_up_at.is_some_and(|t| now >= t) || now >= backstop {
+                trial.faults.push("gave up waiting for the retract".into());
+                self.fanuc.stop(now);
+                self.flush(sink).await;
+                break;
+            }
+            let deadline = [trial.session.poll_timeout(), give_up_at, Some(backstop)]
+                .into_iter()
+                .flatten()
+                .min();
+            match self.wait(sink, deadline).await {
+                Wake::Interrupt if !interrupted => {
+                    interrupted = true;
+                    let now = self.now();
+                    tracing::warn!("interrupted: stopping and retracting");
+                    give_up_at = Some(now + Duration::from_secs_f64(INTERRUPT_RETRACT_S));
+                    trial
+                        .session
+                        .on_robot_fault(now, "operator interrupt (SIGINT)".into());
+                    trial.faults.push("operator interrupt (SIGINT)".into());
+                }
+                Wake::Interrupt => {
+                    let now = self.now();
+                    tracing::warn!("second interrupt: latching a stop now");
+                    trial.faults.push("second interrupt: stop latched".into());
+                    self.fanuc.stop(now);
+                    self.flush(sink).await;
+                    break;
+                }
+                Wake::Datagrams { arrived } => arrival = Some(arrived),
+                Wake::Robot | Wake::Timer => {}
+            }
+        }
+        let duration_s = started.elapsed().as_secs_f64();
+        self.stats.set_iterations(&trial.iteration_at);
+        if let Some(v) = trial
+            .outcome
+            .as_ref()
+            .and_then(|o| o.safety_violation.as_ref())
+        {
+            trial.faults.push(format!("safety monitor: {v}"));
+        }
+        Ok(TrialResult {
+            mode,
+            outcome: trial.outcome,
+            interrupted,
+            duration_s,
+            samples: trial.samples,
+            faults: trial.faults,
+            stats: self.stats.clone(),
+            last_request: trial.last_request,
+        })
+    }
+
+    async fn service(
+        &mut self,
+        trial: &mut Trial,
+        sink: &mut dyn TraceSink,
+        mode: Mode,
+        t0: Duration,
+        progress: &mut dyn Progress,
+    ) {
+        let now = self.now();
+        self.link_timers(now);
+        while let Some(event) = self.netft.poll_event() {
+            let (sample, note) = netft_event(now, &mut trial.session, event);
+            if let Some((sample, normal_force_n)) = sample {
+                trial.samples += 1;
+                sink.record(
+                    now,
+                    TraceItem::Force {
+                        sample: &sample,
+                        normal_force_n,
+                    },
+                );
+            }
+            if let Some(note) = note {
+                if let GlueNote::SensorWarning { what } = &note
+                    && trial.faults.len() < 256
+                    && !what.starts_with("Streaming")
+                    && !what.starts_with("Cleared")
+                    && !what.starts_with("TareDone")
+                {
+                    trial.faults.push(format!("net f/t: {what}"));
+                }
+                sink.record(now, TraceItem::Note(&note));
+            }
+        }
+        for _ in 0..SERVICE_ROUNDS_MAX {
+            trial.bridge.pump(now, &mut self.fanuc, &mut trial.session);
+            while let Some(note) = trial.bridge.poll_note() {
+                match &note {
+                    GlueNote::RobotState {
+                        position_mm,
+                        wpr,
+                        in_motion,
+                    } => sink.record(
+                        now,
+                        TraceItem::RobotState {
+                            position_mm: *position_mm,
+                            wpr: *wpr,
+                            in_motion: *in_motion,
+                        },
+                    ),
+                    other => sink.record(now, TraceItem::Note(other)),
+                }
+            }
+            if let Some(fault) = self.fanuc.latched()
+                && !matches!(fault, FanucFault::StopRequested)
+            {
+                let text = format!("fanuc link: {fault}");
+                if trial.faults.last() != Some(&text) && trial.faults.len() < 256 {
+                    trial.faults.push(text);
+                }
+            }
+            if trial.session.poll_timeout().is_some_and(|t| t <= now) {
+                trial.session.on_timeout(now);
+            }
+            let mut requested = false;
+            while let Some(output) = trial.session.poll() {
+                match output {
+                    SessionOutput::Robot(request) => {
+                        sink.record(now, TraceItem::Request(&request));
+                        if matches!(request, RobotRequest::Move { .. }) {
+                            trial.moved_this_pass = true;
+                        }
+                        trial.last_request = Some(request.clone());
+                        trial
+                            .bridge
+                            .request(now, &mut self.fanuc, &mut trial.session, request);
+                        requested = true;
+                    }
+                    SessionOutput::Event(event) => {
+                        match &event {
+                            SessionEvent::Controller(Event::PhaseChanged { phase, .. }) => {
+                                tracing::info!(mode = mode_name(mode), ?phase, "phase");
+                                progress.phase(mode, *phase, now.saturating_sub(t0));
+                            }
+                            SessionEvent::Controller(Event::Iteration(_))
+                                if trial.iteration_at.len() < 1_000_000 =>
+                            {
+                                trial.iteration_at.push(Instant::now());
+                            }
+                            SessionEvent::SafetyViolation { violation, .. } => {
+                                tracing::warn!(%violation, "safety monitor latched");
+                            }
+                            _ => {}
+                        }
+                        sink.record(now, TraceItem::Event(&event));
+                    }
+                    SessionOutput::Finished(outcome) => {
+                        sink.record(now, TraceItem::Finished(&outcome));
+                        trial.outcome = Some(outcome);
+                    }
+                }
+            }
+            if !requested {
+                break;
+            }
+        }
+        self.flush(sink).await;
+    }
+
+    /// Stops the RDT stream and closes the robot connection.
+    pub async fn close(mut self, sink: &mut dyn TraceSink) -> LoopStats {
+        let now = self.now();
+        self.netft.stop(now);
+        self.flush(sink).await;
+        if let Some(mut m) = self.motion.take() {
+            let _ = m.shutdown().await;
+        }
+        self.stats
+    }
+
+    /// Fanuc events seen while idle (probe), as text.
+    pub fn idle_fanuc_events(&self) -> &[String] {
+        &self.fanuc_events
+    }
+}
+
+struct Trial {
+    session: Session,
+    bridge: FanucBridge,
+    outcome: Option<SessionOutcome>,
+    samples: u64,
+    faults: Vec<String>,
+    last_request: Option<RobotRequest>,
+    moved_this_pass: bool,
+    iteration_at: Vec<Instant>,
+}

@@ -1,0 +1,162 @@
+//! Shared helpers of the CLI end-to-end tests: a `palpate mock` subprocess on loopback (port 0),
+//! readiness from its printed endpoint lines, and a cell config with shortened timings.
+
+#![allow(dead_code, reason = "each test binary uses a different subset")]
+
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+pub(crate) const BIN: &str = env!("CARGO_BIN_EXE_palpate");
+
+/// A running `palpate mock`; killed on drop.
+pub(crate) struct Mock {
+    pub(crate) child: Child,
+    pub(crate) endpoints: HashMap<String, String>,
+}
+
+impl Drop for Mock {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `palpate mock` on 127.0.0.1 port 0 everywhere and waits (at most 30 s) for its
+/// endpoint lines.
+pub(crate) fn spawn_mock() -> Mock {
+    spawn_mock_with(&[])
+}
+
+/// As [`spawn_mock`], with extra arguments (e.g. `--faults FILE`).
+pub(crate) fn spawn_mock_with(extra: &[&str]) -> Mock {
+    let mut child = Command::new(BIN)
+        .arg("mock")
+        .args(extra)
+        .args([
+            "--fanuc",
+            "127.0.0.1:0",
+            "--fanuc-state",
+            "127.0.0.1:0",
+            "--netft",
+            "127.0.0.1:0",
+            "--netft-tcp",
+            "127.0.0.1:0",
+            "--netft-http",
+            "127.0.0.1:0",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawn palpate mock");
+    let stdout = child.stdout.take().expect("stdout");
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut endpoints = HashMap::new();
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(30))
+            .expect("palpate mock printed its endpoints");
+        if line.starts_with("ready") {
+            break;
+        }
+        let parts: Vec<&str> = line.split_whitespace().collect();
+        if let [name, _protocol, addr] = parts.as_slice() {
+            endpoints.insert((*name).to_owned(), (*addr).to_owned());
+        }
+    }
+    Mock { child, endpoints }
+}
+
+impl Mock {
+    pub(crate) fn port(&self, name: &str) -> u16 {
+        self.endpoints[name]
+            .rsplit(':')
+            .next()
+            .and_then(|p| p.parse().ok())
+            .expect("a port")
+    }
+
+    /// A cell config pointing at this mock, with shortened timings, written into `dir`.
+    pub(crate) fn write_config(&self, dir: &Path, extra: &str) -> PathBuf {
+        let text = format!(
+            r#"
+[fanuc]
+motion = "{motion}"
+state = "{state}"
+
+[netft]
+box_ip = "127.0.0.1"
+rdt_port = {rdt}
+tcp_port = {tcp}
+http_port = {http}
+
+[geometry]
+approach_height_mm = 2.0
+
+[session]
+tare_ms = 100.0
+
+[session.controller.static_indentation]
+settle_ms = 200.0
+measure_ms = 100.0
+
+[session.controller.autonomous]
+post_threshold_window_s = 2.0
+
+[session.controller.limits]
+max_trial_s = 12.0
+
+[recording]
+out_dir = "{out}"
+{extra}
+"#,
+            motion = self.endpoints["fanuc-motion"],
+            state = self.endpoints["fanuc-state"],
+            rdt = self.port("netft-rdt"),
+            tcp = self.port("netft-tcp"),
+            http = self.port("netft-http"),
+            out = dir.join("out").display(),
+        );
+        let path = dir.join("cell.toml");
+        std::fs::write(&path, text).expect("write config");
+        path
+    }
+}
+
+/// A fresh temporary directory for one test.
+pub(crate) fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("palpate-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+/// Every message of an MCAP file (which must have a summary: closed properly).
+pub(crate) fn mcap_messages(path: &Path) -> Vec<(String, Vec<u8>)> {
+    let bytes = std::fs::read(path).expect("read mcap");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("mcap parses")
+        .expect("mcap has a summary section (closed properly)");
+    assert!(
+        summary.channels.values().all(|c| c.schema.is_some()),
+        "every channel has a schema"
+    );
+    mcap::MessageStream::new(&bytes)
+        .expect("stream")
+        .map(|m| {
+            let m = m.expect("message");
+            (m.channel.topic.clone(), m.data.to_vec())
+        })
+        .collect()
+}

@@ -1,0 +1,90 @@
+//! SIGINT mid-run: the runner retracts, closes the recording properly and exits 130; the last
+//! command in the file is a retract.
+
+mod cli_common;
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use cli_common::{BIN, mcap_messages, spawn_mock, temp_dir};
+
+#[test]
+fn sigint_mid_palpation_retracts_and_leaves_a_complete_file() {
+    let mock = spawn_mock();
+    let dir = temp_dir("sigint");
+    let config = mock.write_config(&dir, "");
+    let mut child = Command::new(BIN)
+        .args([
+            "run",
+            "--mode",
+            "autonomous",
+            "--threshold-kpa",
+            "100000",
+            "--arm",
+            "--config",
+        ])
+        .arg(&config)
+        .env("RUST_LOG", "palpate=info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn run");
+    let stderr = child.stderr.take().expect("stderr");
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    // Wait for the autonomous loop (readiness from the log, never a sleep).
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("the runner reached the palpation loop");
+        if line.contains("Palpating") {
+            break;
+        }
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill -INT");
+    assert!(status.success());
+    let (done_tx, done_rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = done_tx.send(child.wait());
+    });
+    let exit = done_rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the runner exited after SIGINT")
+        .expect("wait");
+    assert_eq!(exit.code(), Some(130));
+    let messages = mcap_messages(&dir.join("out").join("autonomous.mcap"));
+    let commands: Vec<&Vec<u8>> = messages
+        .iter()
+        .filter(|(t, _)| t == "/controller/command")
+        .map(|(_, d)| d)
+        .collect();
+    let last = commands.last().expect("commands were recorded");
+    assert!(
+        last.windows(7).any(|w| w == b"retract"),
+        "the last command is a retract: {last:?}"
+    );
+    let events: Vec<&Vec<u8>> = messages
+        .iter()
+        .filter(|(t, _)| t == "/controller/event")
+        .map(|(_, d)| d)
+        .collect();
+    assert!(
+        events
+            .iter()
+            .any(|d| d.windows(9).any(|w| w == b"interrupt")),
+        "the cause is recorded"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
