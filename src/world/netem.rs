@@ -313,7 +313,11 @@ impl Netem {
                     let cut = self.rng.random_range(1..payload.len());
                     let mut first = payload;
                     let second = first.split_off(cut);
-                    let second_at = at + self.delay().max(Duration::from_micros(100));
+                    // The second segment trails the first by a short gap (100–600 µs), not by a
+                    // whole extra delay: otherwise every split would push the stream further behind
+                    // real time, which TCP does not do.
+                    let gap_us = 100 + self.rng.random_range(0..=500_u64);
+                    let second_at = at + Duration::from_micros(gap_us);
                     let first_at = self.enqueue(at, first);
                     // A stall may have postponed the first half: the second never overtakes it.
                     let second_at = self.enqueue(second_at.max(first_at), second);
@@ -463,6 +467,38 @@ mod tests {
         assert!(link.stats().split > 100);
         assert!(link.stats().stalled > 0);
         assert_eq!(link.stats().lost, 0);
+    }
+
+    #[test]
+    fn splitting_does_not_push_a_stream_behind_real_time() {
+        let config = NetemConfig {
+            delay_ms: 4.0,
+            jitter_ms: 4.0,
+            split_probability: 1.0,
+            ..NetemConfig::default()
+        };
+        let mut link = Netem::new(LinkKind::Stream, config, 5).unwrap();
+        let mut last_at = Duration::ZERO;
+        for i in 0..10_000_u64 {
+            let now = ms(i);
+            link.send(now, vec![1, 2, 3, 4]);
+            while let Some(at) = link.next_deadline() {
+                if at > now {
+                    break;
+                }
+                let _ = link.poll_deliver(at);
+                last_at = at;
+            }
+        }
+        assert_eq!(link.stats().split, 10_000);
+        // Every write is due within delay + jitter + the split gap (≤ 8.6 ms): at most ~9 writes,
+        // two segments each, can be in flight. A stream falling behind real time holds thousands.
+        assert!(
+            link.in_flight() <= 20,
+            "{} segments still in flight after 10 s of splits",
+            link.in_flight()
+        );
+        assert!(last_at >= ms(9_980));
     }
 
     #[test]
