@@ -140,6 +140,19 @@ pub struct IterationRow {
     pub reached_tolerance: bool,
 }
 
+/// The per-iteration CSV's columns, in order (the fields of [`IterationRow`]).
+pub const ITERATION_CSV_HEADER: [&str; 9] = [
+    "iteration",
+    "t_s",
+    "depth_mm",
+    "lateral_mm",
+    "force_n",
+    "predicted_force_n",
+    "stiffness_kpa",
+    "steps",
+    "reached_tolerance",
+];
+
 /// Raw bytes seen on a link.
 #[derive(Debug, Clone, PartialEq, foxglove::Encode)]
 pub struct RawBytesRecord {
@@ -315,7 +328,17 @@ impl Recorder {
                     })?,
             ),
         };
-        let csv = csv::Writer::from_writer(File::create(&files.csv).map_err(io_err(&files.csv))?);
+        // The header goes out at once, so a trial without iterations (a static one, or one that
+        // ended early) still leaves a CSV that names its columns.
+        let mut csv = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(File::create(&files.csv).map_err(io_err(&files.csv))?);
+        csv.write_record(ITERATION_CSV_HEADER)
+            .and_then(|()| csv.flush().map_err(csv::Error::from))
+            .map_err(|e| RecordingError::Csv {
+                path: files.csv.clone(),
+                message: e.to_string(),
+            })?;
         let raw = [
             RawLink::FanucToRobot,
             RawLink::FanucFromRobot,
@@ -652,6 +675,16 @@ mod tests {
     }
 
     #[test]
+    fn a_trial_without_iterations_still_leaves_a_csv_header() {
+        let dir = temp_dir("header");
+        let rec = Recorder::create(&dir, "static", RecorderOptions::default()).unwrap();
+        let files = rec.finish().unwrap();
+        let csv = std::fs::read_to_string(&files.csv).unwrap();
+        assert_eq!(csv, format!("{}\n", ITERATION_CSV_HEADER.join(",")));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn a_recording_reads_back_with_every_channel_and_schema() {
         let dir = temp_dir("readback");
         let mut rec = Recorder::create(&dir, "run", RecorderOptions::default()).unwrap();
@@ -745,6 +778,10 @@ mod tests {
         assert_eq!(first.log_time, RecorderOptions::default().epoch_unix_ns);
         let csv = std::fs::read_to_string(&files.csv).unwrap();
         assert_eq!(csv.lines().count(), 11, "header + 10 rows");
+        assert_eq!(
+            csv.lines().next(),
+            Some(ITERATION_CSV_HEADER.join(",").as_str())
+        );
         assert!(csv.starts_with("iteration,t_s,depth_mm"));
         let _ = std::fs::remove_dir_all(&dir);
     }
