@@ -1,50 +1,42 @@
-//! Quick look at one world run (kept as a smoke test: it must finish and hold the depth limit).
-use controller::Mode;
-use palpate::trace::{NullSink, TraceItem, TraceSink};
-use palpate::world::{World, WorldConfig};
-use std::time::Duration;
+//! The default world trial (what `palpate demo --virtual` runs), full length: a static indentation on
+//! `nodule-12`, then an autonomous palpation with its stiffness as the threshold. Both must finish
+//! normally, without a safety violation, within the depth limit, with a retract last.
 
-struct Print(u32);
-impl TraceSink for Print {
-    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
-        match item {
-            TraceItem::Force { .. } | TraceItem::RobotState { .. } | TraceItem::Raw { .. } => {}
-            other => {
-                if self.0 < 400 {
-                    self.0 += 1;
-                    println!("{:>9.3} {:?}", t.as_secs_f64(), other.line());
-                }
-            }
-        }
-    }
-}
+use controller::{EndReason, Mode};
+use palpate::world::{World, WorldConfig};
 
 #[test]
-fn static_then_autonomous_smoke() {
-    let mut w = World::new(WorldConfig::default(), Mode::Static).unwrap();
-    let r = w.run(&mut Print(0));
-    println!("{:#?}", r.outcome);
-    println!(
-        "sim {} steps {} items {} true max depth {}",
-        r.sim_s, r.steps, r.trace_items, r.true_max_depth_mm
-    );
-    let threshold = r
-        .outcome
-        .as_ref()
+fn the_default_static_then_autonomous_trial_finishes_normally() {
+    let config = WorldConfig::default();
+    let floor = config.geometry.floor_z_mm();
+    let report = World::new(config.clone(), Mode::Static)
         .unwrap()
+        .run(&mut palpate::trace::NullSink);
+    let outcome = report.outcome.expect("the static trial finished");
+    assert_eq!(outcome.outcome.reason, EndReason::StaticComplete);
+    assert_eq!(outcome.safety_violation, None);
+    assert!(outcome.outcome.summary.retract_confirmed);
+    let threshold_kpa = outcome
         .outcome
         .summary
         .threshold_kpa
-        .unwrap();
-    let mut w = World::new(
-        WorldConfig::default(),
-        Mode::Autonomous {
-            threshold_kpa: threshold,
-        },
-    )
-    .unwrap();
-    let t0 = std::time::Instant::now();
-    let r = w.run(&mut NullSink);
-    println!("{:#?}", r.outcome);
-    println!("sim {} steps {} wall {:?}", r.sim_s, r.steps, t0.elapsed());
+        .expect("a static stiffness");
+    assert!(threshold_kpa > 0.0 && threshold_kpa.is_finite());
+
+    let report = World::new(config, Mode::Autonomous { threshold_kpa })
+        .unwrap()
+        .run(&mut palpate::trace::NullSink);
+    let outcome = report.outcome.expect("the autonomous trial finished");
+    assert!(
+        matches!(
+            outcome.outcome.reason,
+            EndReason::Completed | EndReason::MaxDuration
+        ),
+        "{:?}",
+        outcome.outcome.reason
+    );
+    assert_eq!(outcome.safety_violation, None);
+    assert!(outcome.outcome.summary.retract_confirmed);
+    assert!(outcome.outcome.summary.max_depth_mm <= 6.0 + 1e-9);
+    assert!(report.robot_min_z_mm >= floor);
 }

@@ -727,7 +727,7 @@ impl World {
             while let Some(bytes) = self.robot_up.poll_deliver(now) {
                 self.robot.handle_bytes(now, Port::Motion, &bytes);
             }
-            self.drain_robot(sink);
+            self.drain_robot();
             // Robot → PC bytes arrive.
             for (i, port) in [Port::Motion, Port::State].into_iter().enumerate() {
                 while let Some(bytes) = self.robot_down[i].poll_deliver(now) {
@@ -815,7 +815,7 @@ impl World {
         }
     }
 
-    fn drain_robot(&mut self, _sink: &mut Hashing<'_>) {
+    fn drain_robot(&mut self) {
         let now = self.now;
         while let Some(out) = self.robot.poll_transmit() {
             match out {

@@ -8,22 +8,9 @@ use palpate::trace::{TraceItem, TraceSink};
 use palpate::world::{World, WorldConfig, WorldReport};
 use std::time::Duration;
 
-/// The paper's protocol with shortened waits, so that a trial takes a few simulated seconds: the
-/// probe starts 2 mm above the surface, the static settle is 300 ms and the post-threshold window 3 s.
+/// The paper's protocol with shortened waits (one definition, shared with the fault campaign).
 pub(crate) fn quick_config(seed: u64, preset: Preset) -> WorldConfig {
-    let mut config = WorldConfig {
-        seed,
-        preset,
-        ..WorldConfig::default()
-    };
-    config.geometry.approach_height_mm = 2.0;
-    let c = &mut config.session.controller;
-    c.static_indentation.settle_ms = 300.0;
-    c.static_indentation.measure_ms = 100.0;
-    c.autonomous.post_threshold_window_s = 3.0;
-    c.limits.max_trial_s = 20.0;
-    config.max_sim_s = 60.0;
-    config
+    palpate::campaign::quick_config(seed, preset)
 }
 
 /// Everything a run commanded, and the order of its last items.
