@@ -286,10 +286,10 @@ fn read_csv(path: &Path, bytes: &[u8], column: &str) -> Result<SeriesFile, FitAr
 
 /// A minimal protobuf reader: enough to walk a `FileDescriptorSet` and to pull one scalar field
 /// out of a message.
-mod pb {
+pub(crate) mod pb {
     /// One field of a message as it appears on the wire.
     #[derive(Debug, Clone, Copy)]
-    pub(super) enum Value<'a> {
+    pub(crate) enum Value<'a> {
         Varint(u64),
         Fixed64(u64),
         Bytes(&'a [u8]),
@@ -310,7 +310,7 @@ mod pb {
     }
 
     /// Every (field number, value) of a message, in order; `None` if it is malformed.
-    pub(super) fn fields(buf: &[u8]) -> Option<Vec<(u64, Value<'_>)>> {
+    pub(crate) fn fields(buf: &[u8]) -> Option<Vec<(u64, Value<'_>)>> {
         let mut pos = 0;
         let mut out = Vec::new();
         while pos < buf.len() {

@@ -20,6 +20,7 @@ pub mod frames;
 pub mod geometry;
 pub mod glue;
 pub mod recording;
+pub mod replay;
 pub mod runner;
 pub mod safety;
 pub mod session;

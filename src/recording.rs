@@ -156,31 +156,81 @@ pub const ITERATION_CSV_HEADER: [&str; 9] = [
 /// Raw bytes seen on a link.
 #[derive(Debug, Clone, PartialEq, foxglove::Encode)]
 pub struct RawBytesRecord {
-    /// The bytes, as they crossed the link.
-    pub bytes: Vec<u8>,
+    /// The bytes, as they crossed the link (a protobuf `bytes` field: a `Vec<u8>` would be encoded
+    /// as a repeated `uint32`, one tag per byte).
+    pub bytes: foxglove::bytes::Bytes,
 }
 
-/// Which link and direction raw bytes belong to.
+/// Which link and direction raw bytes belong to, plus the two channels that make a recording of the
+/// real-time runner replayable (`palpate replay`): the runner's wake log and the trial's checkpoint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum RawLink {
     /// PC → robot, motion port.
     FanucToRobot,
-    /// Robot → PC (replies and state).
+    /// Robot → PC on the motion port (replies; state too on a serial line). The virtual-time world
+    /// logs both robot ports here. An empty message: the stream ended.
     FanucFromRobot,
+    /// Robot → PC on the state port (STATUS, CART_STATE). An empty message: the stream ended.
+    FanucStateFromRobot,
     /// PC → Net F/T box.
     NetftToBox,
     /// Net F/T box → PC.
     NetftFromBox,
+    /// Inputs to the pure state that carry no bytes: `service`, `interrupt`, `stop`, `motion write
+    /// failed` (see [`crate::runner::pass::wake`]).
+    Wake,
+    /// The trial's start: session config, mode, and both pure links' state, CBOR
+    /// ([`crate::replay::Checkpoint`]).
+    Checkpoint,
 }
 
 impl RawLink {
+    /// Every channel, in the order the recorder creates them.
+    pub const ALL: [Self; 7] = [
+        Self::FanucToRobot,
+        Self::FanucFromRobot,
+        Self::FanucStateFromRobot,
+        Self::NetftToBox,
+        Self::NetftFromBox,
+        Self::Wake,
+        Self::Checkpoint,
+    ];
+
     /// Its topic.
     pub fn topic(self) -> &'static str {
         match self {
             Self::FanucToRobot => "/raw/fanuc/tx",
             Self::FanucFromRobot => "/raw/fanuc/rx",
+            Self::FanucStateFromRobot => "/raw/fanuc/state/rx",
             Self::NetftToBox => "/raw/netft/tx",
             Self::NetftFromBox => "/raw/netft/rx",
+            Self::Wake => "/raw/wake",
+            Self::Checkpoint => "/replay/checkpoint",
+        }
+    }
+
+    /// The channel for bytes from the robot on `port`.
+    pub fn from_robot(port: adapters::fanuc::link::Port) -> Self {
+        match port {
+            adapters::fanuc::link::Port::Motion => Self::FanucFromRobot,
+            adapters::fanuc::link::Port::State => Self::FanucStateFromRobot,
+        }
+    }
+
+    /// The channel of `topic`, if it is one.
+    pub fn from_topic(topic: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.topic() == topic)
+    }
+
+    fn index(self) -> usize {
+        match self {
+            Self::FanucToRobot => 0,
+            Self::FanucFromRobot => 1,
+            Self::FanucStateFromRobot => 2,
+            Self::NetftToBox => 3,
+            Self::NetftFromBox => 4,
+            Self::Wake => 5,
+            Self::Checkpoint => 6,
         }
     }
 }
@@ -262,7 +312,7 @@ pub struct Recorder {
     diagnostics: Channel<JsonRecord>,
     tf: Channel<FrameTransform>,
     pose: Channel<PoseInFrame>,
-    raw: [Channel<RawBytesRecord>; 4],
+    raw: [Channel<RawBytesRecord>; 7],
     messages: u64,
     first_error: Option<RecordingError>,
 }
@@ -339,13 +389,7 @@ impl Recorder {
                 path: files.csv.clone(),
                 message: e.to_string(),
             })?;
-        let raw = [
-            RawLink::FanucToRobot,
-            RawLink::FanucFromRobot,
-            RawLink::NetftToBox,
-            RawLink::NetftFromBox,
-        ]
-        .map(|link| context.channel_builder(link.topic()).build());
+        let raw = RawLink::ALL.map(|link| context.channel_builder(link.topic()).build());
         Ok(Self {
             force: context.channel_builder(topics::FORCE).build(),
             robot_state: context.channel_builder(topics::ROBOT_STATE).build(),
@@ -485,15 +529,9 @@ impl Recorder {
             return;
         }
         let at = self.stamp(t);
-        let index = match link {
-            RawLink::FanucToRobot => 0,
-            RawLink::FanucFromRobot => 1,
-            RawLink::NetftToBox => 2,
-            RawLink::NetftFromBox => 3,
-        };
-        self.raw[index].log_with_time(
+        self.raw[link.index()].log_with_time(
             &RawBytesRecord {
-                bytes: bytes.to_vec(),
+                bytes: foxglove::bytes::Bytes::copy_from_slice(bytes),
             },
             at,
         );

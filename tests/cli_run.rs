@@ -94,6 +94,25 @@ fn check_then_run_unarmed_then_armed_against_palpate_mock() {
                 .join(format!("{name}-depth-force.svg"))
                 .exists()
         );
+        // The recording replays: the same session, glue and links, fed the recorded traffic,
+        // send the robot exactly the recorded bytes.
+        let replay = Command::new(BIN)
+            .args(["--json", "replay"])
+            .arg(dir.join("out").join(format!("{name}.mcap")))
+            .output()
+            .expect("replay");
+        let stdout = String::from_utf8_lossy(&replay.stdout);
+        assert_eq!(
+            replay.status.code(),
+            Some(0),
+            "{name}: {stdout}\n{}",
+            String::from_utf8_lossy(&replay.stderr)
+        );
+        let r: serde_json::Value = serde_json::from_str(&stdout).expect("replay --json is JSON");
+        assert_eq!(r["matches"], true, "{r}");
+        assert_eq!(r["mode"], name, "{r}");
+        assert!(r["moves"].as_u64().unwrap_or(0) > 3, "{r}");
+        assert_eq!(r["fanuc"]["recorded"], r["fanuc"]["replayed"], "{r}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

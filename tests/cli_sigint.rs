@@ -86,5 +86,14 @@ fn sigint_mid_palpation_retracts_and_leaves_a_complete_file() {
             .any(|d| d.windows(9).any(|w| w == b"interrupt")),
         "the cause is recorded"
     );
+    // The interrupted trial replays exactly: the interrupt is one of its recorded inputs.
+    let replay = Command::new(BIN)
+        .arg("replay")
+        .arg(dir.join("out").join("autonomous.mcap"))
+        .output()
+        .expect("replay");
+    let stdout = String::from_utf8_lossy(&replay.stdout);
+    assert_eq!(replay.status.code(), Some(0), "{stdout}");
+    assert!(stdout.contains("match the recording"), "{stdout}");
     let _ = std::fs::remove_dir_all(&dir);
 }

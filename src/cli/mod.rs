@@ -42,6 +42,8 @@ pub mod exit {
     /// `palpate faults`: a safety property did not hold in a scenario (a command below the floor
     /// or too deep, the robot below the floor, a trial that did not end, no final retract).
     pub const VIOLATION: i32 = 6;
+    /// `palpate replay`: the replayed commands differ from the recorded ones.
+    pub const REPLAY_MISMATCH: i32 = 7;
     /// Interrupted by Ctrl-C (SIGINT); the probe was retracted.
     pub const INTERRUPTED: i32 = 130;
 }
@@ -205,6 +207,13 @@ pub enum Command {
         /// `ls` (least squares, default) or `yw` (Yule-Walker).
         #[arg(long, default_value = "ls")]
         method: crate::fitar::FitMethod,
+    },
+    /// Runs a recorded real-time trial again offline (the recorded sensor and robot traffic into
+    /// the same session, glue and links) and checks its commands match the recording, byte for
+    /// byte; exit 7 if they differ.
+    Replay {
+        /// A trial's MCAP file from `palpate run`, `demo` or `experiment --config`.
+        file: PathBuf,
     },
     /// The fault campaign in the virtual-time world: every fault class x N seeds, static and
     /// autonomous; exit 6 on any safety violation.
@@ -373,6 +382,7 @@ async fn dispatch(cli: Cli) -> i32 {
             column,
             method,
         } => experiment::fit_ar(&file, order, &column, method, json),
+        Command::Replay { file } => replay(&file, json),
         Command::Faults {
             seeds,
             shard,
@@ -569,6 +579,36 @@ fn finish(
     }
     let _ = std::io::stdout().flush();
     code
+}
+
+fn replay(file: &Path, json: bool) -> i32 {
+    match crate::replay::replay_file(file) {
+        Ok(report) => {
+            if json {
+                match serde_json::to_string_pretty(&report) {
+                    Ok(text) => println!("{text}"),
+                    Err(e) => {
+                        eprintln!("palpate replay: {e}");
+                        return exit::ERROR;
+                    }
+                }
+            } else {
+                println!("{report}");
+            }
+            if report.matches {
+                exit::OK
+            } else {
+                exit::REPLAY_MISMATCH
+            }
+        }
+        Err(e) => {
+            eprintln!("palpate: {e}");
+            match e {
+                crate::replay::ReplayError::Io { .. } => exit::ERROR,
+                _ => exit::USAGE,
+            }
+        }
+    }
 }
 
 fn unix_now_ns() -> u64 {

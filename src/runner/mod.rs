@@ -11,6 +11,7 @@
 //! "operator interrupt"): the controller ends, the retract is commanded and awaited (at most
 //! [`INTERRUPT_RETRACT_S`]); a second Ctrl-C latches a stop at once.
 
+pub mod pass;
 pub mod stats;
 
 use std::io;
@@ -18,24 +19,23 @@ use std::net::SocketAddr;
 use std::pin::Pin;
 use std::time::Duration;
 
-use adapters::fanuc::link::{Fault as FanucFault, Link as FanucLink, Port};
+use adapters::fanuc::link::{Link as FanucLink, Port};
 use adapters::fanuc::wire::{CartState, RobotStatus};
 use adapters::netft::config::DeviceConfig;
 use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig, LinkEvent, Sample};
 use adapters::netft::transport::{TransportConfig, discover_config, rdt_socket};
-use controller::{Event, Mode, Phase};
+use controller::{Mode, Phase};
 use serde::Serialize;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpStream, UdpSocket};
 use tokio::time::Instant;
 
 use crate::cellconfig::CellConfig;
-use crate::glue::{FanucBridge, GlueNote, netft_event};
 use crate::recording::RawLink;
-use crate::session::{
-    RobotRequest, Session, SessionConfig, SessionError, SessionEvent, SessionOutcome, SessionOutput,
-};
+use crate::replay::Checkpoint;
+use crate::session::{RobotRequest, Session, SessionConfig, SessionError, SessionOutcome};
 use crate::trace::{TraceItem, TraceSink};
+use pass::TrialCore;
 
 pub use stats::LoopStats;
 
@@ -43,8 +43,6 @@ pub use stats::LoopStats;
 pub const INTERRUPT_RETRACT_S: f64 = 20.0;
 /// Largest number of datagrams read in one batch before the loop looks at anything else.
 const DRAIN_BATCH_MAX: usize = 256;
-/// Rounds of pump → outputs → requests per service pass (a request can produce events at once).
-const SERVICE_ROUNDS_MAX: usize = 8;
 
 /// A byte stream to the robot (TCP or serial).
 pub trait RobotStream: AsyncRead + AsyncWrite + Unpin + Send {}
@@ -238,7 +236,7 @@ async fn connect_tcp(
     Ok(stream)
 }
 
-fn mode_name(mode: Mode) -> &'static str {
+pub(crate) fn mode_name(mode: Mode) -> &'static str {
     match mode {
         Mode::Static => "static",
         _ => "autonomous",
@@ -407,13 +405,21 @@ impl Connection {
                 sink.record(
                     now,
                     TraceItem::Raw {
-                        link: RawLink::FanucFromRobot,
+                        link: RawLink::from_robot(port),
                         bytes,
                     },
                 );
                 self.fanuc.handle_bytes(now, port, bytes);
             }
             _ => {
+                // An empty message on the port's channel records the end of the stream.
+                sink.record(
+                    now,
+                    TraceItem::Raw {
+                        link: RawLink::from_robot(port),
+                        bytes: &[],
+                    },
+                );
                 match port {
                     Port::Motion => self.motion = None,
                     Port::State => self.state = None,
@@ -440,8 +446,15 @@ impl Connection {
             let ok = m.write_all(&bytes).await.is_ok() && m.flush().await.is_ok();
             if !ok {
                 self.motion = None;
-                self.fanuc
-                    .handle_disconnect(self.epoch.elapsed(), Port::Motion);
+                let now = self.now();
+                sink.record(
+                    now,
+                    TraceItem::Raw {
+                        link: RawLink::Wake,
+                        bytes: pass::wake::MOTION_WRITE_FAILED,
+                    },
+                );
+                pass::motion_write_failed(now, &mut self.fanuc);
             }
         }
         while let Some(request) = self.netft.poll_transmit() {
@@ -460,19 +473,10 @@ impl Connection {
         }
     }
 
-    fn link_timers(&mut self, now: Duration) {
-        if now >= self.fanuc.poll_timeout() {
-            self.fanuc.handle_timeout(now);
-        }
-        if self.netft.poll_timeout().is_some_and(|t| t <= now) {
-            self.netft.handle_timeout(now);
-        }
-    }
-
     /// Pumps both links without a session: keeps the latest sample, notes faults.
     async fn service_idle(&mut self, sink: &mut dyn TraceSink) {
         let now = self.now();
-        self.link_timers(now);
+        pass::link_timers(now, &mut self.fanuc, &mut self.netft);
         while let Some(event) = self.netft.poll_event() {
             match event {
                 LinkEvent::Sample(s) => {
@@ -558,18 +562,24 @@ impl Connection {
         progress: &mut dyn Progress,
     ) -> Result<TrialResult, RunnerError> {
         let t0 = self.now();
+        let session = Session::new(config.clone(), mode, t0)?;
+        let checkpoint = Checkpoint::new(t0, mode, config, &self.fanuc, &self.netft);
+        match checkpoint.encode() {
+            Ok(bytes) => sink.record(
+                t0,
+                TraceItem::Raw {
+                    link: RawLink::Checkpoint,
+                    bytes: &bytes,
+                },
+            ),
+            Err(e) => tracing::warn!(error = %e, "replay checkpoint not recorded"),
+        }
         let mut trial = Trial {
-            session: Session::new(config.clone(), mode, t0)?,
-            bridge: FanucBridge::new(),
-            outcome: None,
-            samples: 0,
-            faults: Vec::new(),
-            last_request: None,
+            core: TrialCore::start(session, t0, &mut self.fanuc),
             moved_this_pass: false,
             iteration_at: Vec::new(),
         };
         self.stats = LoopStats::default();
-        trial.bridge.start(t0, &mut self.fanuc);
         let started = Instant::now();
         let mut interrupted = false;
         let mut give_up_at: Option<Duration> = None;
@@ -582,37 +592,49 @@ impl Connection {
             if let (Some(arrived), true) = (arrival.take(), trial.moved_this_pass) {
                 self.stats.push_latency(arrived.elapsed());
             }
-            if trial.outcome.is_some() {
+            if trial.core.outcome.is_some() {
                 break;
             }
             let now = self.now();
             if give_up_at.is_some_and(|t| now >= t) || now >= backstop {
-                trial.faults.push("gave up waiting for the retract".into());
-                self.fanuc.stop(now);
-                self.flush(sink).await;
+                trial
+                    .core
+                    .faults
+                    .push("gave up waiting for the retract".into());
+                self.stop(sink, now).await;
                 break;
             }
-            let deadline = [trial.session.poll_timeout(), give_up_at, Some(backstop)]
-                .into_iter()
-                .flatten()
-                .min();
+            let deadline = [
+                trial.core.session.poll_timeout(),
+                give_up_at,
+                Some(backstop),
+            ]
+            .into_iter()
+            .flatten()
+            .min();
             match self.wait(sink, deadline).await {
                 Wake::Interrupt if !interrupted => {
                     interrupted = true;
                     let now = self.now();
                     tracing::warn!("interrupted: stopping and retracting");
                     give_up_at = Some(now + Duration::from_secs_f64(INTERRUPT_RETRACT_S));
-                    trial
-                        .session
-                        .on_robot_fault(now, "operator interrupt (SIGINT)".into());
-                    trial.faults.push("operator interrupt (SIGINT)".into());
+                    sink.record(
+                        now,
+                        TraceItem::Raw {
+                            link: RawLink::Wake,
+                            bytes: pass::wake::INTERRUPT,
+                        },
+                    );
+                    pass::interrupt(now, &mut trial.core);
                 }
                 Wake::Interrupt => {
                     let now = self.now();
                     tracing::warn!("second interrupt: latching a stop now");
-                    trial.faults.push("second interrupt: stop latched".into());
-                    self.fanuc.stop(now);
-                    self.flush(sink).await;
+                    trial
+                        .core
+                        .faults
+                        .push("second interrupt: stop latched".into());
+                    self.stop(sink, now).await;
                     break;
                 }
                 Wake::Datagrams { arrived } => arrival = Some(arrived),
@@ -621,22 +643,24 @@ impl Connection {
         }
         let duration_s = started.elapsed().as_secs_f64();
         self.stats.set_iterations(&trial.iteration_at);
-        if let Some(v) = trial
+        let core = trial.core;
+        let mut faults = core.faults;
+        if let Some(v) = core
             .outcome
             .as_ref()
             .and_then(|o| o.safety_violation.as_ref())
         {
-            trial.faults.push(format!("safety monitor: {v}"));
+            faults.push(format!("safety monitor: {v}"));
         }
         Ok(TrialResult {
             mode,
-            outcome: trial.outcome,
+            outcome: core.outcome,
             interrupted,
             duration_s,
-            samples: trial.samples,
-            faults: trial.faults,
+            samples: core.samples,
+            faults,
             stats: self.stats.clone(),
-            last_request: trial.last_request,
+            last_request: core.last_request,
         })
     }
 
@@ -649,103 +673,42 @@ impl Connection {
         progress: &mut dyn Progress,
     ) {
         let now = self.now();
-        self.link_timers(now);
-        while let Some(event) = self.netft.poll_event() {
-            let (sample, note) = netft_event(now, &mut trial.session, event);
-            if let Some((sample, normal_force_n)) = sample {
-                trial.samples += 1;
-                sink.record(
-                    now,
-                    TraceItem::Force {
-                        sample: &sample,
-                        normal_force_n,
-                    },
-                );
-            }
-            if let Some(note) = note {
-                if let GlueNote::SensorWarning { what } = &note
-                    && trial.faults.len() < 256
-                    && !what.starts_with("Streaming")
-                    && !what.starts_with("Cleared")
-                    && !what.starts_with("TareDone")
-                {
-                    trial.faults.push(format!("net f/t: {what}"));
-                }
-                sink.record(now, TraceItem::Note(&note));
+        sink.record(
+            now,
+            TraceItem::Raw {
+                link: RawLink::Wake,
+                bytes: pass::wake::SERVICE,
+            },
+        );
+        let report = pass::service_pass(
+            now,
+            &mut self.fanuc,
+            &mut self.netft,
+            &mut trial.core,
+            sink,
+            mode,
+            t0,
+            progress,
+        );
+        trial.moved_this_pass = report.moved;
+        for _ in 0..report.iterations {
+            if trial.iteration_at.len() < 1_000_000 {
+                trial.iteration_at.push(Instant::now());
             }
         }
-        for _ in 0..SERVICE_ROUNDS_MAX {
-            trial.bridge.pump(now, &mut self.fanuc, &mut trial.session);
-            while let Some(note) = trial.bridge.poll_note() {
-                match &note {
-                    GlueNote::RobotState {
-                        position_mm,
-                        wpr,
-                        in_motion,
-                    } => sink.record(
-                        now,
-                        TraceItem::RobotState {
-                            position_mm: *position_mm,
-                            wpr: *wpr,
-                            in_motion: *in_motion,
-                        },
-                    ),
-                    other => sink.record(now, TraceItem::Note(other)),
-                }
-            }
-            if let Some(fault) = self.fanuc.latched()
-                && !matches!(fault, FanucFault::StopRequested)
-            {
-                let text = format!("fanuc link: {fault}");
-                if trial.faults.last() != Some(&text) && trial.faults.len() < 256 {
-                    trial.faults.push(text);
-                }
-            }
-            if trial.session.poll_timeout().is_some_and(|t| t <= now) {
-                trial.session.on_timeout(now);
-            }
-            let mut requested = false;
-            while let Some(output) = trial.session.poll() {
-                match output {
-                    SessionOutput::Robot(request) => {
-                        sink.record(now, TraceItem::Request(&request));
-                        if matches!(request, RobotRequest::Move { .. }) {
-                            trial.moved_this_pass = true;
-                        }
-                        trial.last_request = Some(request.clone());
-                        trial
-                            .bridge
-                            .request(now, &mut self.fanuc, &mut trial.session, request);
-                        requested = true;
-                    }
-                    SessionOutput::Event(event) => {
-                        match &event {
-                            SessionEvent::Controller(Event::PhaseChanged { phase, .. }) => {
-                                tracing::info!(mode = mode_name(mode), ?phase, "phase");
-                                progress.phase(mode, *phase, now.saturating_sub(t0));
-                            }
-                            SessionEvent::Controller(Event::Iteration(_))
-                                if trial.iteration_at.len() < 1_000_000 =>
-                            {
-                                trial.iteration_at.push(Instant::now());
-                            }
-                            SessionEvent::SafetyViolation { violation, .. } => {
-                                tracing::warn!(%violation, "safety monitor latched");
-                            }
-                            _ => {}
-                        }
-                        sink.record(now, TraceItem::Event(&event));
-                    }
-                    SessionOutput::Finished(outcome) => {
-                        sink.record(now, TraceItem::Finished(&outcome));
-                        trial.outcome = Some(outcome);
-                    }
-                }
-            }
-            if !requested {
-                break;
-            }
-        }
+        self.flush(sink).await;
+    }
+
+    /// Latches a stop on the Fanuc link (logged for replay) and writes it.
+    async fn stop(&mut self, sink: &mut dyn TraceSink, now: Duration) {
+        sink.record(
+            now,
+            TraceItem::Raw {
+                link: RawLink::Wake,
+                bytes: pass::wake::STOP,
+            },
+        );
+        self.fanuc.stop(now);
         self.flush(sink).await;
     }
 
@@ -767,12 +730,7 @@ impl Connection {
 }
 
 struct Trial {
-    session: Session,
-    bridge: FanucBridge,
-    outcome: Option<SessionOutcome>,
-    samples: u64,
-    faults: Vec<String>,
-    last_request: Option<RobotRequest>,
+    core: TrialCore,
     moved_this_pass: bool,
     iteration_at: Vec<Instant>,
 }

@@ -49,20 +49,22 @@ impl Default for Envelope {
 }
 
 /// Why a target violates the envelope.
-#[derive(Debug, Clone, Copy, PartialEq, Error)]
+#[derive(Debug, Clone, Copy, PartialEq, Error, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
 pub enum EnvelopeError {
     /// A coordinate, speed or orientation is NaN or infinite.
     #[error("non-finite value in field {field}")]
     NonFinite {
         /// The field.
-        field: &'static str,
+        #[serde(with = "crate::fanuc::names")]
+        field: crate::fanuc::names::Name,
     },
     /// Outside the absolute box.
     #[error("{axis} = {value_mm} mm outside the box [{min_mm}, {max_mm}]")]
     OutsideBox {
         /// `x`, `y` or `z`.
-        axis: &'static str,
+        #[serde(with = "crate::fanuc::names")]
+        axis: crate::fanuc::names::Name,
         /// The target value.
         value_mm: f64,
         /// Box minimum.

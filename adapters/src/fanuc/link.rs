@@ -91,7 +91,7 @@ impl Default for LinkConfig {
 }
 
 /// A fault: latches a stop until re-armed.
-#[derive(Debug, Clone, PartialEq, Error)]
+#[derive(Debug, Clone, PartialEq, Error, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
 pub enum Fault {
     /// No frame on the motion port, or no STATUS, for longer than the peer timeout.
@@ -250,7 +250,7 @@ pub enum ArmError {
 }
 
 /// Something the caller should know.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
 pub enum Event {
     /// The robot accepted RESET: moves may go out once a fresh STATUS allows it.
@@ -283,7 +283,7 @@ pub enum Event {
     },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 enum Request {
     Move {
         seq: i32,
@@ -296,20 +296,20 @@ enum Request {
     Stop,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Pending {
     request: Request,
     sent_at: Duration,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Executing {
     seq: i32,
     accepted_at: Duration,
     deadline: Duration,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 enum ArmState {
     Disarmed,
     Arming { seq: i32 },
@@ -318,7 +318,7 @@ enum ArmState {
 }
 
 /// The pure PC-side link state machine.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Link {
     config: LinkConfig,
     arm: ArmState,

@@ -9,6 +9,7 @@
 
 pub mod envelope;
 pub mod link;
+pub mod names;
 pub mod transport;
 pub mod wire;
 

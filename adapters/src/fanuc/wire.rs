@@ -48,7 +48,7 @@ pub mod msg_type {
 pub const SEQ_STOP_TRAJECTORY: i32 = -4;
 
 /// A decode failure. Fatal variants ([`WireError::is_fatal`]) mean the framing is lost.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[derive(Debug, Clone, PartialEq, Eq, Error, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
 pub enum WireError {
     /// The length prefix is negative (fatal).
@@ -111,7 +111,8 @@ pub enum WireError {
         /// The msg_type.
         msg_type: i32,
         /// The field name as in [`LAYOUTS`].
-        field: &'static str,
+        #[serde(with = "crate::fanuc::names")]
+        field: crate::fanuc::names::Name,
         /// The value as read.
         value: i32,
     },
@@ -982,7 +983,7 @@ pub fn decode_frame(bytes: &[u8]) -> Result<(Frame, usize), WireError> {
 }
 
 /// Streaming decoder: feed any fragments, poll frames.
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Decoder {
     buf: Vec<u8>,
     start: usize,

@@ -273,7 +273,7 @@ enum Class {
     Stray,
 }
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 struct SeqTracker {
     last: Option<u32>,
     /// Bit i set = `last - 1 - i` is missing.
@@ -322,14 +322,14 @@ impl SeqTracker {
     }
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 enum Tare {
     Idle,
     Collecting { until: Time, sum: [f64; 6], n: u32 },
 }
 
 /// The pure RDT connection state machine.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Link {
     cfg: LinkConfig,
     state: LinkState,

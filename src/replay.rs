@@ -1,0 +1,568 @@
+//! `palpate replay`: runs a recorded real-time trial again, offline, and checks that the session, the
+//! glue and both pure links send exactly the bytes the recording says they sent.
+//!
+//! A recording of the real-time runner (`palpate run`, `palpate demo`, `palpate experiment
+//! --config`, with `recording.raw_bytes` on) holds every input of a trial:
+//! - `/replay/checkpoint`: at the trial's start, the session config, the mode, the start time and the
+//!   state of both pure link state machines ([`Checkpoint`], CBOR: exact floats, NaN included);
+//! - `/raw/netft/rx`, `/raw/fanuc/rx`, `/raw/fanuc/state/rx`: every datagram and every chunk of
+//!   robot bytes as it was read, at the time it was fed to its link (an empty message: the stream
+//!   ended);
+//! - `/raw/wake`: every other call into the pure state ([`crate::runner::pass::wake`]).
+//!
+//! The replay rebuilds the links from the checkpoint, starts a fresh session, feeds every input at
+//! its recorded time through the same service pass the runner runs ([`crate::runner::pass`]), and
+//! compares what the links queue for sending with `/raw/fanuc/tx` and `/raw/netft/tx`, message by
+//! message. Because everything it runs is pure, a match is exact: the same moves, to the bit, in the
+//! same order, and the same heartbeats and RDT requests. A capture from a real cell becomes a
+//! regression test this way: a change to the controller, the glue or a codec that alters one byte
+//! the cell would have been sent shows up as the first mismatch.
+//!
+//! Recordings of the virtual-time world carry no checkpoint: a simulated run is reproduced by its
+//! seed instead (`PALPATE_SEED`).
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use adapters::fanuc::link::{Link as FanucLink, Port};
+use adapters::netft::link::Link as NetftLink;
+use controller::Mode;
+use serde::{Deserialize, Serialize};
+
+use crate::fitar::pb;
+use crate::recording::RawLink;
+use crate::runner::NoProgress;
+use crate::runner::pass::{self, TrialCore};
+use crate::session::{RobotRequest, Session, SessionConfig, SessionError};
+use crate::trace::{TraceItem, TraceSink};
+
+/// The checkpoint format this build writes and reads.
+pub const CHECKPOINT_FORMAT: u32 = 1;
+
+/// The state a trial starts from: enough to run it again.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// [`CHECKPOINT_FORMAT`] of the writer.
+    pub format: u32,
+    /// The runner's clock at the session's start.
+    pub t0: Duration,
+    /// The mode run.
+    pub mode: Mode,
+    /// The session's configuration.
+    pub session: SessionConfig,
+    /// The Fanuc link as the trial found it.
+    pub fanuc: FanucLink,
+    /// The Net F/T link as the trial found it.
+    pub netft: NetftLink,
+}
+
+impl Checkpoint {
+    /// A checkpoint of the links now, for a session starting at `t0`.
+    pub fn new(
+        t0: Duration,
+        mode: Mode,
+        session: &SessionConfig,
+        fanuc: &FanucLink,
+        netft: &NetftLink,
+    ) -> Self {
+        Self {
+            format: CHECKPOINT_FORMAT,
+            t0,
+            mode,
+            session: session.clone(),
+            fanuc: fanuc.clone(),
+            netft: netft.clone(),
+        }
+    }
+
+    /// CBOR bytes.
+    pub fn encode(&self) -> Result<Vec<u8>, ciborium::ser::Error<std::io::Error>> {
+        let mut out = Vec::new();
+        ciborium::into_writer(self, &mut out)?;
+        Ok(out)
+    }
+
+    /// Reads CBOR bytes back.
+    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+        let value: Self = ciborium::from_reader(bytes).map_err(|e| e.to_string())?;
+        Ok(value)
+    }
+}
+
+/// Why a recording could not be replayed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReplayError {
+    /// The file could not be read.
+    #[error("replay: {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is not a readable MCAP file (truncated, corrupt, or another format).
+    #[error("replay: {path}: not a readable MCAP file: {message}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The reader's message.
+        message: String,
+    },
+    /// No `/replay/checkpoint` message.
+    #[error(
+        "replay: {path}: no /replay/checkpoint channel: it was recorded by the virtual-time world (reproduce it with its seed), with recording.raw_bytes off, or by an older palpate"
+    )]
+    NoCheckpoint {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The checkpoint does not decode.
+    #[error("replay: {path}: /replay/checkpoint: {message}")]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The checkpoint was written by another format version.
+    #[error("replay: {path}: checkpoint format {found}, this build reads {CHECKPOINT_FORMAT}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// The version found.
+        found: u32,
+    },
+    /// A raw message does not decode.
+    #[error("replay: {path}: {topic} message {index}: {message}")]
+    Message {
+        /// The file.
+        path: PathBuf,
+        /// Its topic.
+        topic: &'static str,
+        /// Its index on that topic (0-based).
+        index: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// The recorded session configuration is refused by this build.
+    #[error("replay: {path}: session: {source}")]
+    Session {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: SessionError,
+    },
+}
+
+/// One input of a trial, as recorded.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// A datagram from the Net F/T box.
+    Datagram(Vec<u8>),
+    /// Bytes from the robot on `port`; empty: the stream ended.
+    Robot {
+        /// Which port.
+        port: Port,
+        /// The bytes.
+        bytes: Vec<u8>,
+    },
+    /// A `/raw/wake` tag.
+    Wake(Vec<u8>),
+}
+
+/// A trial as recorded: where it started, what came in, what went out.
+#[derive(Debug, Clone)]
+pub struct Recorded {
+    /// The trial's start.
+    pub checkpoint: Checkpoint,
+    /// Every input, in the order it was fed, with the runner's clock.
+    pub inputs: Vec<(Duration, Input)>,
+    /// What was written to the robot's motion port, in order.
+    pub fanuc_tx: Vec<(Duration, Vec<u8>)>,
+    /// What was sent to the Net F/T box, in order.
+    pub netft_tx: Vec<(Duration, Vec<u8>)>,
+}
+
+/// The bytes of a `RawBytesRecord` message (protobuf field 1; absent when empty).
+fn raw_bytes_of(data: &[u8]) -> Result<Vec<u8>, String> {
+    let fields = pb::fields(data).ok_or_else(|| "not a RawBytesRecord (protobuf)".to_owned())?;
+    for (number, value) in fields {
+        if let (1, pb::Value::Bytes(b)) = (number, value) {
+            return Ok(b.to_vec());
+        }
+    }
+    Ok(Vec::new())
+}
+
+impl Recorded {
+    /// Reads the trial in MCAP `bytes` (`path` names it in errors).
+    pub fn from_mcap(path: &Path, bytes: &[u8]) -> Result<Self, ReplayError> {
+        let mcap_err = |message: String| ReplayError::Mcap {
+            path: path.to_owned(),
+            message,
+        };
+        let stream = mcap::MessageStream::new(bytes).map_err(|e| mcap_err(e.to_string()))?;
+        let mut checkpoint: Option<(u64, Checkpoint)> = None;
+        let mut stamped: Vec<(u64, RawLink, Vec<u8>)> = Vec::new();
+        let mut counts = [0_usize; RawLink::ALL.len()];
+        for message in stream {
+            let message = message.map_err(|e| mcap_err(e.to_string()))?;
+            let Some(link) = RawLink::from_topic(&message.channel.topic) else {
+                continue;
+            };
+            let index = RawLink::ALL.iter().position(|l| *l == link).unwrap_or(0);
+            let n = counts.get(index).copied().unwrap_or(0);
+            if let Some(c) = counts.get_mut(index) {
+                *c += 1;
+            }
+            let bytes = raw_bytes_of(&message.data).map_err(|m| ReplayError::Message {
+                path: path.to_owned(),
+                topic: link.topic(),
+                index: n,
+                message: m,
+            })?;
+            if link == RawLink::Checkpoint {
+                if checkpoint.is_none() {
+                    let cp = Checkpoint::decode(&bytes).map_err(|m| ReplayError::Checkpoint {
+                        path: path.to_owned(),
+                        message: m,
+                    })?;
+                    if cp.format != CHECKPOINT_FORMAT {
+                        return Err(ReplayError::Format {
+                            path: path.to_owned(),
+                            found: cp.format,
+                        });
+                    }
+                    checkpoint = Some((message.log_time, cp));
+                }
+                continue;
+            }
+            if checkpoint.is_some() {
+                stamped.push((message.log_time, link, bytes));
+            }
+        }
+        let Some((cp_log_ns, checkpoint)) = checkpoint else {
+            return Err(ReplayError::NoCheckpoint {
+                path: path.to_owned(),
+            });
+        };
+        // The recorder stamps epoch + t: the checkpoint, logged at t0, gives the epoch back.
+        let t0_ns = u64::try_from(checkpoint.t0.as_nanos()).unwrap_or(u64::MAX);
+        let epoch_ns = cp_log_ns.saturating_sub(t0_ns);
+        let mut recorded = Self {
+            checkpoint,
+            inputs: Vec::new(),
+            fanuc_tx: Vec::new(),
+            netft_tx: Vec::new(),
+        };
+        for (log_ns, link, bytes) in stamped {
+            let t = Duration::from_nanos(log_ns.saturating_sub(epoch_ns));
+            match link {
+                RawLink::FanucToRobot => recorded.fanuc_tx.push((t, bytes)),
+                RawLink::NetftToBox => recorded.netft_tx.push((t, bytes)),
+                RawLink::NetftFromBox => recorded.inputs.push((t, Input::Datagram(bytes))),
+                RawLink::FanucFromRobot => recorded.inputs.push((
+                    t,
+                    Input::Robot {
+                        port: Port::Motion,
+                        bytes,
+                    },
+                )),
+                RawLink::FanucStateFromRobot => recorded.inputs.push((
+                    t,
+                    Input::Robot {
+                        port: Port::State,
+                        bytes,
+                    },
+                )),
+                RawLink::Wake => recorded.inputs.push((t, Input::Wake(bytes))),
+                RawLink::Checkpoint => {}
+            }
+        }
+        Ok(recorded)
+    }
+
+    /// Reads the trial in the MCAP file at `path`.
+    pub fn read(path: &Path) -> Result<Self, ReplayError> {
+        let bytes = std::fs::read(path).map_err(|source| ReplayError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_mcap(path, &bytes)
+    }
+}
+
+/// The first message that differs on one link.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Mismatch {
+    /// Its index on the link (0-based).
+    pub index: usize,
+    /// When the recording sent it (runner clock, s since the trial's start); None: not recorded.
+    pub recorded_at_s: Option<f64>,
+    /// The recorded message (decoded where possible); None: the recording has fewer.
+    pub recorded: Option<String>,
+    /// What the replay sent (decoded where possible); None: the replay sent fewer.
+    pub replayed: Option<String>,
+}
+
+/// How one link's sent messages compare.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinkComparison {
+    /// Messages in the recording.
+    pub recorded: usize,
+    /// Messages the replay sent.
+    pub replayed: usize,
+    /// Leading messages that are equal, byte for byte.
+    pub matched: usize,
+    /// The first difference, if any.
+    pub first_mismatch: Option<Mismatch>,
+}
+
+impl LinkComparison {
+    /// True when every message matched and the counts are equal.
+    pub fn matches(&self) -> bool {
+        self.first_mismatch.is_none()
+    }
+}
+
+/// What `palpate replay` found.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplayReport {
+    /// The file replayed.
+    pub file: PathBuf,
+    /// `static` or `autonomous`.
+    pub mode: &'static str,
+    /// Inputs fed.
+    pub inputs: usize,
+    /// Seconds from the trial's start to its last input.
+    pub duration_s: f64,
+    /// Robot requests the session made in the replay (moves, stops).
+    pub requests: usize,
+    /// Of them, moves.
+    pub moves: usize,
+    /// How the replayed session ended (its reason), if it did.
+    pub outcome: Option<String>,
+    /// The motion port.
+    pub fanuc: LinkComparison,
+    /// The Net F/T requests.
+    pub netft: LinkComparison,
+    /// Both links match.
+    pub matches: bool,
+}
+
+impl fmt::Display for ReplayReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "palpate replay: {}", self.file.display())?;
+        writeln!(
+            f,
+            "  {} trial, {} inputs over {:.3} s, {} requests ({} moves), outcome {}",
+            self.mode,
+            self.inputs,
+            self.duration_s,
+            self.requests,
+            self.moves,
+            self.outcome.as_deref().unwrap_or("(none)")
+        )?;
+        for (name, c) in [("fanuc tx", &self.fanuc), ("netft tx", &self.netft)] {
+            writeln!(
+                f,
+                "  {name:<9} recorded {:>6}  replayed {:>6}  matched {:>6}  {}",
+                c.recorded,
+                c.replayed,
+                c.matched,
+                if c.matches() { "ok" } else { "MISMATCH" }
+            )?;
+            if let Some(m) = &c.first_mismatch {
+                writeln!(
+                    f,
+                    "    first difference at message {} (recorded at {}):",
+                    m.index,
+                    m.recorded_at_s
+                        .map_or_else(|| "-".to_owned(), |t| format!("{t:.6} s"))
+                )?;
+                writeln!(
+                    f,
+                    "      recorded: {}",
+                    m.recorded.as_deref().unwrap_or("(nothing)")
+                )?;
+                writeln!(
+                    f,
+                    "      replayed: {}",
+                    m.replayed.as_deref().unwrap_or("(nothing)")
+                )?;
+            }
+        }
+        write!(
+            f,
+            "  {}",
+            if self.matches {
+                "the replayed commands match the recording"
+            } else {
+                "the replayed commands DIFFER from the recording"
+            }
+        )
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn describe_fanuc(bytes: &[u8]) -> String {
+    match adapters::fanuc::wire::decode_frame(bytes) {
+        Ok((frame, used)) if used == bytes.len() => format!("{frame:?}"),
+        _ => format!("{} bytes {}", bytes.len(), hex(bytes)),
+    }
+}
+
+fn describe_netft(bytes: &[u8]) -> String {
+    format!("{} bytes {}", bytes.len(), hex(bytes))
+}
+
+fn compare(
+    recorded: &[(Duration, Vec<u8>)],
+    replayed: &[Vec<u8>],
+    t0: Duration,
+    describe: fn(&[u8]) -> String,
+) -> LinkComparison {
+    let matched = recorded
+        .iter()
+        .zip(replayed)
+        .take_while(|((_, a), b)| a == *b)
+        .count();
+    let first_mismatch = (matched < recorded.len().max(replayed.len())).then(|| {
+        let rec = recorded.get(matched);
+        Mismatch {
+            index: matched,
+            recorded_at_s: rec.map(|(t, _)| t.saturating_sub(t0).as_secs_f64()),
+            recorded: rec.map(|(_, b)| describe(b)),
+            replayed: replayed.get(matched).map(|b| describe(b)),
+        }
+    });
+    LinkComparison {
+        recorded: recorded.len(),
+        replayed: replayed.len(),
+        matched,
+        first_mismatch,
+    }
+}
+
+/// Counts the session's requests.
+#[derive(Default)]
+struct Requests {
+    requests: usize,
+    moves: usize,
+}
+
+impl TraceSink for Requests {
+    fn record(&mut self, _t: Duration, item: TraceItem<'_>) {
+        if let TraceItem::Request(r) = item {
+            self.requests += 1;
+            if matches!(r, RobotRequest::Move { .. }) {
+                self.moves += 1;
+            }
+        }
+    }
+}
+
+/// Runs `recorded` again (see the module docs); `file` names it in the report.
+pub fn replay(file: &Path, recorded: &Recorded) -> Result<ReplayReport, ReplayError> {
+    let cp = &recorded.checkpoint;
+    let mut fanuc = cp.fanuc.clone();
+    let mut netft = cp.netft.clone();
+    let session = Session::new(cp.session.clone(), cp.mode, cp.t0).map_err(|source| {
+        ReplayError::Session {
+            path: file.to_owned(),
+            source,
+        }
+    })?;
+    let mut trial = TrialCore::start(session, cp.t0, &mut fanuc);
+    let mut sink = Requests::default();
+    let mut fanuc_tx: Vec<Vec<u8>> = Vec::new();
+    let mut netft_tx: Vec<Vec<u8>> = Vec::new();
+    let mut drain = |fanuc: &mut FanucLink, netft: &mut NetftLink| {
+        while let Some(b) = fanuc.poll_transmit() {
+            fanuc_tx.push(b);
+        }
+        while let Some(b) = netft.poll_transmit() {
+            netft_tx.push(b.to_vec());
+        }
+    };
+    drain(&mut fanuc, &mut netft);
+    let mut last_t = cp.t0;
+    for (t, input) in &recorded.inputs {
+        let now = *t;
+        last_t = last_t.max(now);
+        match input {
+            Input::Datagram(bytes) => {
+                // Malformed datagrams are counted by the link, as in the runner.
+                let _ = netft.handle_datagram(now, bytes);
+            }
+            Input::Robot { port, bytes } if bytes.is_empty() => {
+                fanuc.handle_disconnect(now, *port);
+            }
+            Input::Robot { port, bytes } => fanuc.handle_bytes(now, *port, bytes),
+            Input::Wake(tag) => match tag.as_slice() {
+                pass::wake::SERVICE => {
+                    pass::service_pass(
+                        now,
+                        &mut fanuc,
+                        &mut netft,
+                        &mut trial,
+                        &mut sink,
+                        cp.mode,
+                        cp.t0,
+                        &mut NoProgress,
+                    );
+                }
+                pass::wake::INTERRUPT => pass::interrupt(now, &mut trial),
+                pass::wake::STOP => fanuc.stop(now),
+                pass::wake::MOTION_WRITE_FAILED => pass::motion_write_failed(now, &mut fanuc),
+                other => {
+                    let index = recorded
+                        .inputs
+                        .iter()
+                        .filter(|(_, i)| matches!(i, Input::Wake(_)))
+                        .take_while(|(tt, _)| tt < t)
+                        .count();
+                    return Err(ReplayError::Message {
+                        path: file.to_owned(),
+                        topic: RawLink::Wake.topic(),
+                        index,
+                        message: format!("unknown wake tag {:?}", String::from_utf8_lossy(other)),
+                    });
+                }
+            },
+        }
+        drain(&mut fanuc, &mut netft);
+    }
+    let fanuc_cmp = compare(&recorded.fanuc_tx, &fanuc_tx, cp.t0, describe_fanuc);
+    let netft_cmp = compare(&recorded.netft_tx, &netft_tx, cp.t0, describe_netft);
+    let matches = fanuc_cmp.matches() && netft_cmp.matches();
+    Ok(ReplayReport {
+        file: file.to_owned(),
+        mode: match cp.mode {
+            Mode::Static => "static",
+            _ => "autonomous",
+        },
+        inputs: recorded.inputs.len(),
+        duration_s: last_t.saturating_sub(cp.t0).as_secs_f64(),
+        requests: sink.requests,
+        moves: sink.moves,
+        outcome: trial
+            .outcome
+            .as_ref()
+            .map(|o| format!("{:?}", o.outcome.reason)),
+        fanuc: fanuc_cmp,
+        netft: netft_cmp,
+        matches,
+    })
+}
+
+/// Reads and replays the MCAP file at `path`.
+pub fn replay_file(path: &Path) -> Result<ReplayReport, ReplayError> {
+    let recorded = Recorded::read(path)?;
+    replay(path, &recorded)
+}
