@@ -36,6 +36,39 @@ pub struct CellConfig {
     pub session: SessionConfig,
     /// Recordings.
     pub recording: RecordingSection,
+    /// `palpate experiment --config`: where each location is.
+    pub experiment: ExperimentSection,
+}
+
+/// `[experiment]`: the palpation site of each location, for `palpate experiment --config`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExperimentSection {
+    /// Location name (`none`, `nodule-3`, …, `nodule-15`) → its site: x, y on the phantom and the
+    /// nominal surface z, millimetres (replaces `geometry.site_mm` for that location's trials, and
+    /// every limit derived from it). A protocol of one location may leave this empty: it runs at
+    /// `geometry.site_mm`.
+    pub sites_mm: std::collections::BTreeMap<String, [f64; 3]>,
+}
+
+impl CellConfig {
+    /// The configuration of one location's trials: `geometry.site_mm` set to the location's site
+    /// from `[experiment] sites_mm` and every derived limit recomputed. `None`: no site for it.
+    pub fn for_site(
+        &self,
+        location: mock_hw::phantom::Preset,
+    ) -> Option<Result<Self, CellConfigError>> {
+        let site = self
+            .experiment
+            .sites_mm
+            .iter()
+            .find(|(name, _)| name.parse::<mock_hw::phantom::Preset>() == Ok(location))
+            .map(|(_, site)| *site)?;
+        let mut cell = self.clone();
+        cell.geometry.site_mm = site;
+        cell.geometry.apply_to_session(&mut cell.session);
+        Some(cell.validate().map(|()| cell))
+    }
 }
 
 /// `[fanuc]`: addresses and link timing.
@@ -177,6 +210,7 @@ impl Default for CellConfig {
             geometry,
             session,
             recording: RecordingSection::default(),
+            experiment: ExperimentSection::default(),
         }
     }
 }
@@ -442,6 +476,24 @@ impl CellConfig {
             250.0,
             "0.1 to 250 mm/s",
         )?;
+        for (name, site) in &self.experiment.sites_mm {
+            if name.parse::<mock_hw::phantom::Preset>().is_err() {
+                return Err(field(
+                    &format!("experiment.sites_mm.{name}"),
+                    name,
+                    "a location: none, nodule-3, nodule-6, nodule-9, nodule-12, nodule-15",
+                ));
+            }
+            for (i, axis) in ["x", "y", "z"].iter().enumerate() {
+                in_range(
+                    &format!("experiment.sites_mm.{name} ({axis})"),
+                    site.get(i).copied().unwrap_or(f64::NAN),
+                    -5000.0,
+                    5000.0,
+                    "-5000 to 5000 mm",
+                )?;
+            }
+        }
         if g.approach_height_mm >= g.box_top_above_surface_mm {
             return Err(field(
                 "geometry.approach_height_mm",

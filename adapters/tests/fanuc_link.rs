@@ -362,6 +362,39 @@ fn done_seq_in_cart_state_completes_moves() {
 }
 
 #[test]
+fn a_reconnected_link_numbers_its_moves_after_the_servers_done_seq() {
+    // The server ran moves 1..=57 for an earlier connection and still reports done_seq 57.
+    let mut link = armed();
+    feed_state(&mut link, ms(12), good_status(), home(), 57);
+    let _ = events(&mut link);
+    let seq = link
+        .send_move(ms(20), target(-1.0), 5.0, Termination::Fine)
+        .expect("move");
+    assert_eq!(seq, 58, "numbered after the server's done_seq");
+    feed(
+        &mut link,
+        ms(21),
+        Port::Motion,
+        Frame::reply(
+            Body::CartMoveReply(CartMoveReply {
+                seq,
+                reason: RejectReason::Accepted,
+                alarm_code: 0,
+            }),
+            true,
+        ),
+    );
+    let _ = events(&mut link);
+    // The stale done_seq does not complete the new move ...
+    feed_state(&mut link, ms(40), good_status(), home(), 57);
+    assert_eq!(events(&mut link), vec![]);
+    assert_eq!(link.moves_in_flight(), 1);
+    // ... its own does.
+    feed_state(&mut link, ms(60), good_status(), target(-1.0), 58);
+    assert_eq!(events(&mut link), vec![Event::MoveDone { seq, pose: None }]);
+}
+
+#[test]
 fn timeouts_reply_motion_and_peer() {
     // Reply timeout.
     let mut link = armed();

@@ -46,6 +46,7 @@ fn usage_error(e: &ExperimentError) -> bool {
             | ExperimentError::DuplicateLocation { .. }
             | ExperimentError::LocationName { .. }
             | ExperimentError::PhantomOverride
+            | ExperimentError::Cell { .. }
     )
 }
 
@@ -92,13 +93,6 @@ fn table(report: &ExperimentReport) -> String {
 }
 
 pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
-    if let Some(config) = &args.config {
-        eprintln!(
-            "palpate experiment: --config {}: the experiment against a real cell or `palpate mock` is not supported yet (no real-time trial runner); run it in the virtual-time world (--world, the default)",
-            config.display()
-        );
-        return exit::USAGE;
-    }
     let locations = match experiment::parse_locations(&args.locations) {
         Ok(l) => l,
         Err(e) => {
@@ -113,7 +107,18 @@ pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
         threads: args.threads,
         ..ExperimentOptions::default()
     };
-    let c = &mut options.world.session.controller;
+    let cell = match &args.config {
+        Some(path) => match super::load_config(path) {
+            Ok(c) => Some(c),
+            Err(code) => return code,
+        },
+        None => None,
+    };
+    let mut cell = cell;
+    let c = match cell.as_mut() {
+        Some(cell) => &mut cell.session.controller,
+        None => &mut options.world.session.controller,
+    };
     if let Some(s) = args.window_s {
         c.autonomous.post_threshold_window_s = s;
     }
@@ -127,6 +132,16 @@ pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
         eprintln!("palpate experiment: {e}");
         return exit::USAGE;
     }
+    let cell_runner = match cell {
+        Some(cell) => match experiment::CellTrialRunner::new(cell, &options.locations, &args.out) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                eprintln!("palpate {e}");
+                return exit::USAGE;
+            }
+        },
+        None => None,
+    };
     let total = u64::from(options.trials) * options.locations.len() as u64 * 2;
     let bar = (!json && std::io::stderr().is_terminal()).then(|| {
         let bar = indicatif::ProgressBar::new(total);
@@ -145,7 +160,14 @@ pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
         }
     };
     let started = Instant::now();
-    let result = experiment::run(&options, &progress);
+    let result = match &cell_runner {
+        Some(runner) => {
+            let r = experiment::run_with(&options, runner, &progress);
+            runner.close();
+            r
+        }
+        None => experiment::run(&options, &progress),
+    };
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
@@ -157,6 +179,10 @@ pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
                 exit::USAGE
             } else if matches!(e, ExperimentError::NoStaticStiffness { .. }) {
                 exit::NO_RESULT
+            } else if matches!(e, ExperimentError::Interrupted { .. }) {
+                exit::INTERRUPTED
+            } else if matches!(e, ExperimentError::Runner { .. }) {
+                exit::DEVICE
             } else {
                 exit::ERROR
             };
@@ -197,13 +223,18 @@ pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
         }
     } else {
         println!(
-            "palpate experiment: seed {}, {} trials per location and mode, {} ({} threads, {:.1} s wall, {:.0} s simulated)",
+            "palpate experiment: seed {}, {} trials per location and mode, {} ({} threads, {:.1} s wall, {:.0} s {})",
             report.seed,
             report.trials,
             report.runner,
             report.timing.threads,
             wall_s,
-            report.timing.simulated_s
+            report.timing.simulated_s,
+            if report.runner == "world" {
+                "simulated"
+            } else {
+                "of trials in real time"
+            }
         );
         print!("{}", table(&report));
         println!("report: {}", files.report_md.display());

@@ -17,6 +17,7 @@
 //! and (location, trial, mode) only ([`trial_seed`]) and results are collected in a fixed order, so
 //! the report is the same whatever the thread count.
 
+mod cell;
 mod output;
 mod runner;
 mod stats;
@@ -29,6 +30,7 @@ use serde::Serialize;
 
 use crate::world::{WorldConfig, WorldError};
 
+pub use cell::CellTrialRunner;
 pub use output::{OutputFiles, write_outputs};
 pub use runner::{TrialRunner, WorldTrialRunner};
 pub use stats::{LocationSummary, PairTest, Tests, mean, sample_variance};
@@ -224,7 +226,7 @@ pub struct Timing {
     pub wall_s: f64,
     /// Worker threads used.
     pub threads: usize,
-    /// Simulated seconds over all trials.
+    /// Seconds over all trials: simulated in the world, real on a cell (the field keeps its name).
     pub simulated_s: f64,
 }
 
@@ -323,6 +325,26 @@ pub enum ExperimentError {
         trial: u32,
         /// What went wrong.
         message: String,
+    },
+    /// The cell could not be set up for the protocol (a location without a site, a bad site).
+    #[error("experiment: {message}")]
+    Cell {
+        /// What is wrong (names the config field).
+        message: String,
+    },
+    /// Ctrl-C during a trial on a cell: the probe was retracted; the protocol stopped there.
+    #[error(
+        "experiment: interrupted during {location} {mode} trial {trial}: the probe was retracted; the recordings of the trials run so far are in {recordings}; no report was written"
+    )]
+    Interrupted {
+        /// Where.
+        location: Preset,
+        /// Which mode.
+        mode: &'static str,
+        /// Which trial.
+        trial: u32,
+        /// Where the trial recordings are.
+        recordings: std::path::PathBuf,
     },
     /// No static trial of a location gave a stiffness, so it has no threshold.
     #[error(

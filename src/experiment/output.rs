@@ -325,26 +325,43 @@ fn p_matrix(out: &mut String, report: &ExperimentReport, tests: &[super::PairTes
 fn markdown(report: &ExperimentReport) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Palpation experiment\n");
-    let _ = writeln!(
-        s,
-        "Runner `{}`, seed {}, {} static + {} autonomous trials at each of {} locations. \
-         Wall time {:.2} s on {} threads for {:.0} s of simulated trials ({:.0}× real time).\n",
-        report.runner,
-        report.seed,
-        report.trials,
-        report.trials,
-        report.locations.len(),
-        report.timing.wall_s,
-        report.timing.threads,
-        report.timing.simulated_s,
-        report.timing.simulated_s / report.timing.wall_s.max(1e-9),
-    );
-    let _ = writeln!(
-        s,
-        "Reproduce with `PALPATE_SEED={}` or `--seed {}`; every number below is in `report.json`. \
-         See `docs/experiment.md` for how to read it.\n",
-        report.seed, report.seed
-    );
+    if report.runner == "world" {
+        let _ = writeln!(
+            s,
+            "Runner `{}`, seed {}, {} static + {} autonomous trials at each of {} locations. \
+             Wall time {:.2} s on {} threads for {:.0} s of simulated trials ({:.0}× real time).\n",
+            report.runner,
+            report.seed,
+            report.trials,
+            report.trials,
+            report.locations.len(),
+            report.timing.wall_s,
+            report.timing.threads,
+            report.timing.simulated_s,
+            report.timing.simulated_s / report.timing.wall_s.max(1e-9),
+        );
+        let _ = writeln!(
+            s,
+            "Reproduce with `PALPATE_SEED={}` or `--seed {}`; every number below is in `report.json`. \
+             See `docs/experiment.md` for how to read it.\n",
+            report.seed, report.seed
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "Runner `{}` (real time, one trial at a time), {} static + {} autonomous trials at each \
+             of {} locations: {:.0} s of trials in {:.0} s wall. A cell is not deterministic: the seed \
+             ({}) only names the trials. Each trial's recording is in `trials/` and replays with \
+             `palpate replay`. Every number below is in `report.json`; see `docs/experiment.md`.\n",
+            report.runner,
+            report.trials,
+            report.trials,
+            report.locations.len(),
+            report.timing.simulated_s,
+            report.timing.wall_s,
+            report.seed,
+        );
+    }
     let _ = writeln!(s, "## Per location\n");
     let _ = writeln!(
         s,

@@ -8,7 +8,7 @@ use super::{
     ExperimentError, Series, SeriesStats, TrialMode, TrialResult, TrialSpec, TrialStatus, Window,
     mean, sample_variance,
 };
-use crate::session::SessionEvent;
+use crate::session::{SessionEvent, SessionOutcome};
 use crate::trace::{TraceItem, TraceSink};
 use crate::world::{World, WorldConfig, WorldReport};
 
@@ -57,7 +57,7 @@ impl WorldTrialRunner {
 
 /// Collects the controller's per-iteration records and the static result from the trace.
 #[derive(Debug, Default)]
-struct Collect {
+pub(super) struct Collect {
     series: Series,
     steps: Vec<u32>,
 }
@@ -83,9 +83,16 @@ pub(super) fn reason_name(reason: &EndReason) -> String {
     }
 }
 
-/// Builds the trial's result from what the world reported and the collected series.
-fn result_of(spec: &TrialSpec, report: &WorldReport, collected: Collect) -> TrialResult {
-    let outcome = report.outcome.as_ref().map(|o| &o.outcome);
+/// Builds the trial's result from how the session ended, the trial's duration (simulated or real
+/// seconds), its trace hash (the world only) and the collected series.
+pub(super) fn result_of(
+    spec: &TrialSpec,
+    outcome: Option<&SessionOutcome>,
+    duration_s: f64,
+    trace_hash: Option<String>,
+    collected: Collect,
+) -> TrialResult {
+    let outcome = outcome.map(|o| &o.outcome);
     let summary = outcome.map(|o| &o.summary);
     let status = match (spec.mode, outcome.map(|o| &o.reason)) {
         (_, None) => TrialStatus::CutOff,
@@ -141,26 +148,29 @@ fn result_of(spec: &TrialSpec, report: &WorldReport, collected: Collect) -> Tria
         iterations: summary.map_or(0, |s| s.iterations),
         mean_steps_per_iteration: if steps.is_empty() { 0.0 } else { mean(&steps) },
         max_depth_mm: summary.map_or(0.0, |s| s.max_depth_mm),
-        duration_s: report.sim_s,
-        trace_hash: Some(format!("{:016x}", report.trace_hash)),
+        duration_s,
+        trace_hash,
         series: collected.series,
+    }
+}
+
+/// The controller mode of a trial.
+pub(super) fn mode_of(spec: &TrialSpec) -> Result<Mode, ExperimentError> {
+    match (spec.mode, spec.threshold_kpa) {
+        (TrialMode::Static, _) => Ok(Mode::Static),
+        (TrialMode::Autonomous, Some(threshold_kpa)) => Ok(Mode::Autonomous { threshold_kpa }),
+        (TrialMode::Autonomous, None) => Err(ExperimentError::Runner {
+            location: spec.location,
+            mode: spec.mode.name(),
+            trial: spec.trial,
+            message: "an autonomous trial needs a threshold".into(),
+        }),
     }
 }
 
 impl TrialRunner for WorldTrialRunner {
     fn run_trial(&self, spec: &TrialSpec) -> Result<TrialResult, ExperimentError> {
-        let mode = match (spec.mode, spec.threshold_kpa) {
-            (TrialMode::Static, _) => Mode::Static,
-            (TrialMode::Autonomous, Some(threshold_kpa)) => Mode::Autonomous { threshold_kpa },
-            (TrialMode::Autonomous, None) => {
-                return Err(ExperimentError::Runner {
-                    location: spec.location,
-                    mode: spec.mode.name(),
-                    trial: spec.trial,
-                    message: "an autonomous trial needs a threshold".into(),
-                });
-            }
-        };
+        let mode = mode_of(spec)?;
         let mut world =
             World::new(self.trial_config(spec), mode).map_err(|error| ExperimentError::World {
                 location: spec.location,
@@ -169,8 +179,14 @@ impl TrialRunner for WorldTrialRunner {
                 error,
             })?;
         let mut collected = Collect::default();
-        let report = world.run(&mut collected);
-        Ok(result_of(spec, &report, collected))
+        let report: WorldReport = world.run(&mut collected);
+        Ok(result_of(
+            spec,
+            report.outcome.as_ref(),
+            report.sim_s,
+            Some(format!("{:016x}", report.trace_hash)),
+            collected,
+        ))
     }
 
     fn name(&self) -> &str {

@@ -637,6 +637,18 @@ impl Link {
 
     fn on_cart_state(&mut self, now: Duration, state: CartState) {
         self.cart_state = Some((now, state));
+        // A server that kept running across connections reports the done_seq of the previous
+        // connection's moves: before this link's first move, number its moves after it, or the
+        // backup completion path below would take our move 1 as done at once.
+        if self.next_move_seq == 1
+            && self.executing.is_empty()
+            && state.done_seq >= 1
+            && state.done_seq < i32::MAX / 2
+        {
+            self.next_move_seq = state.done_seq + 1;
+            self.abandoned_below = self.next_move_seq;
+            self.last_done_seq = state.done_seq;
+        }
         // Backup completion path: done_seq covers every move up to it.
         let done: Vec<i32> = self
             .executing

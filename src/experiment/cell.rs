@@ -1,0 +1,228 @@
+//! The real-time trial runner of `palpate experiment --config`: the paper's protocol against a
+//! cell (a real one, or `palpate mock`) through the same [`Connection`] as `palpate run`, one trial
+//! at a time. Each location's trials run at its site from `[experiment] sites_mm` (every layer's
+//! limits derived from that site, on a connection of its own); each trial writes its own
+//! replayable recording, `DIR/trials/LOCATION-MODE-N.mcap` (and `.csv`).
+//!
+//! Unlike the world, a cell is not deterministic: the report's statistics are of what the cell did,
+//! the seeds only name trials, and there is no trace hash.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use mock_hw::phantom::Preset;
+
+use super::runner::{Collect, mode_of, result_of};
+use super::{ExperimentError, TrialResult, TrialRunner, TrialSpec};
+use crate::cellconfig::CellConfig;
+use crate::recording::{Recorder, RecorderOptions};
+use crate::runner::{Connection, NoProgress};
+use crate::trace::{TraceItem, TraceSink};
+
+/// Both sinks, in turn.
+struct Both<'a> {
+    recorder: &'a mut Recorder,
+    collect: &'a mut Collect,
+}
+
+impl TraceSink for Both<'_> {
+    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
+        self.recorder.record(t, item);
+        self.collect.record(t, item);
+    }
+}
+
+/// See the module docs.
+pub struct CellTrialRunner {
+    base: CellConfig,
+    sites: Vec<(Preset, CellConfig)>,
+    trials_dir: PathBuf,
+    /// The runtime the trials run on: the caller's (the CLI's multi-threaded one), or one of our
+    /// own when there is none.
+    handle: tokio::runtime::Handle,
+    _owned: Option<tokio::runtime::Runtime>,
+    connection: Mutex<Option<(Preset, Connection)>>,
+}
+
+impl std::fmt::Debug for CellTrialRunner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CellTrialRunner")
+            .field("trials_dir", &self.trials_dir)
+            .finish_non_exhaustive()
+    }
+}
+
+impl CellTrialRunner {
+    /// A runner for `locations` on the cell in `base`, writing trial recordings under `out/trials`.
+    /// Every location needs a site in `[experiment] sites_mm`, except a single location, which may
+    /// run at `geometry.site_mm`.
+    pub fn new(
+        base: CellConfig,
+        locations: &[Preset],
+        out: &std::path::Path,
+    ) -> Result<Self, ExperimentError> {
+        let mut sites = Vec::with_capacity(locations.len());
+        for &location in locations {
+            let cell = match base.for_site(location) {
+                Some(Ok(cell)) => cell,
+                Some(Err(e)) => {
+                    return Err(ExperimentError::Cell {
+                        message: format!("experiment.sites_mm.{location}: {e}"),
+                    });
+                }
+                None if locations.len() == 1 => base.clone(),
+                None => {
+                    return Err(ExperimentError::Cell {
+                        message: format!(
+                            "`experiment.sites_mm` has no site for `{location}`: with more than one location each needs its site (x, y, surface z in mm), e.g. `{location} = [400.0, 0.0, 40.0]` under [experiment.sites_mm]"
+                        ),
+                    });
+                }
+            };
+            sites.push((location, cell));
+        }
+        // Trials block on the runtime from the protocol's worker thread, which only a
+        // multi-threaded runtime drives from outside; the CLI's is one.
+        let (handle, owned) = match tokio::runtime::Handle::try_current() {
+            Ok(h) if h.runtime_flavor() == tokio::runtime::RuntimeFlavor::MultiThread => (h, None),
+            _ => {
+                let rt = tokio::runtime::Builder::new_multi_thread()
+                    .worker_threads(1)
+                    .enable_all()
+                    .build()
+                    .map_err(|e| ExperimentError::Cell {
+                        message: format!("tokio runtime: {e}"),
+                    })?;
+                (rt.handle().clone(), Some(rt))
+            }
+        };
+        Ok(Self {
+            base,
+            sites,
+            trials_dir: out.join("trials"),
+            handle,
+            _owned: owned,
+            connection: Mutex::new(None),
+        })
+    }
+
+    fn cell(&self, location: Preset) -> Option<&CellConfig> {
+        self.sites
+            .iter()
+            .find(|(l, _)| *l == location)
+            .map(|(_, c)| c)
+    }
+
+    /// Closes the connection (call when the protocol is over; from any thread, async or not).
+    pub fn close(&self) {
+        let taken = match self.connection.lock() {
+            Ok(mut guard) => guard.take(),
+            Err(poisoned) => poisoned.into_inner().take(),
+        };
+        if let Some((_, conn)) = taken {
+            let handle = self.handle.clone();
+            // A thread of its own: blocking on the runtime is not allowed from inside it.
+            let closer = std::thread::spawn(move || {
+                handle.block_on(conn.close(&mut crate::trace::NullSink));
+            });
+            let _ = closer.join();
+        }
+    }
+}
+
+fn unix_now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
+impl TrialRunner for CellTrialRunner {
+    fn run_trial(&self, spec: &TrialSpec) -> Result<TrialResult, ExperimentError> {
+        let mode = mode_of(spec)?;
+        let fail = |message: String| ExperimentError::Runner {
+            location: spec.location,
+            mode: spec.mode.name(),
+            trial: spec.trial,
+            message,
+        };
+        let cell = self
+            .cell(spec.location)
+            .ok_or_else(|| fail("location not in the protocol".into()))?;
+        let mut guard = self
+            .connection
+            .lock()
+            .map_err(|_| fail("connection lock poisoned".into()))?;
+        self.handle.block_on(async {
+            // One connection per location: its link envelope is derived from that site.
+            if guard.as_ref().is_some_and(|(l, _)| *l != spec.location)
+                && let Some((_, old)) = guard.take()
+            {
+                old.close(&mut crate::trace::NullSink).await;
+            }
+            if guard.is_none() {
+                let conn = Connection::connect(cell)
+                    .await
+                    .map_err(|e| fail(format!("connect: {e}")))?;
+                *guard = Some((spec.location, conn));
+            }
+            let Some((_, conn)) = guard.as_mut() else {
+                return Err(fail("no connection".into()));
+            };
+            let name = format!("{}-{}-{}", spec.location, spec.mode.name(), spec.trial);
+            let mut recorder = Recorder::create(
+                &self.trials_dir,
+                &name,
+                RecorderOptions {
+                    epoch_unix_ns: unix_now_ns()
+                        .saturating_sub(u64::try_from(conn.now().as_nanos()).unwrap_or(0)),
+                    live: None,
+                    raw_bytes: cell.recording.raw_bytes,
+                },
+            )
+            .map_err(|e| fail(e.to_string()))?;
+            let mut collect = Collect::default();
+            let result = conn
+                .run_trial(
+                    &cell.session,
+                    mode,
+                    &mut Both {
+                        recorder: &mut recorder,
+                        collect: &mut collect,
+                    },
+                    &mut NoProgress,
+                )
+                .await;
+            let finished = recorder.finish();
+            let result = result.map_err(|e| fail(e.to_string()))?;
+            finished.map_err(|e| fail(e.to_string()))?;
+            if result.interrupted {
+                return Err(ExperimentError::Interrupted {
+                    location: spec.location,
+                    mode: spec.mode.name(),
+                    trial: spec.trial,
+                    recordings: self.trials_dir.clone(),
+                });
+            }
+            Ok(result_of(
+                spec,
+                result.outcome.as_ref(),
+                result.duration_s,
+                None,
+                collect,
+            ))
+        })
+    }
+
+    fn concurrent(&self) -> bool {
+        false
+    }
+
+    fn name(&self) -> &str {
+        "cell"
+    }
+
+    fn config_json(&self) -> serde_json::Value {
+        serde_json::to_value(&self.base).unwrap_or(serde_json::Value::Null)
+    }
+}
