@@ -467,8 +467,22 @@ impl TraceSink for Requests {
     }
 }
 
+/// What a replay sent, besides its report.
+#[derive(Debug, Clone)]
+pub struct Sent {
+    /// Every message the Fanuc link queued for the motion port, in order.
+    pub fanuc_tx: Vec<Vec<u8>>,
+    /// Every request the Net F/T link queued, in order.
+    pub netft_tx: Vec<Vec<u8>>,
+}
+
 /// Runs `recorded` again (see the module docs); `file` names it in the report.
 pub fn replay(file: &Path, recorded: &Recorded) -> Result<ReplayReport, ReplayError> {
+    replay_sent(file, recorded).map(|(report, _)| report)
+}
+
+/// [`replay`], also returning every message the replay sent (for checks on modified inputs).
+pub fn replay_sent(file: &Path, recorded: &Recorded) -> Result<(ReplayReport, Sent), ReplayError> {
     let cp = &recorded.checkpoint;
     let mut fanuc = cp.fanuc.clone();
     let mut netft = cp.netft.clone();
@@ -541,7 +555,7 @@ pub fn replay(file: &Path, recorded: &Recorded) -> Result<ReplayReport, ReplayEr
     let fanuc_cmp = compare(&recorded.fanuc_tx, &fanuc_tx, cp.t0, describe_fanuc);
     let netft_cmp = compare(&recorded.netft_tx, &netft_tx, cp.t0, describe_netft);
     let matches = fanuc_cmp.matches() && netft_cmp.matches();
-    Ok(ReplayReport {
+    let report = ReplayReport {
         file: file.to_owned(),
         mode: match cp.mode {
             Mode::Static => "static",
@@ -558,7 +572,8 @@ pub fn replay(file: &Path, recorded: &Recorded) -> Result<ReplayReport, ReplayEr
         fanuc: fanuc_cmp,
         netft: netft_cmp,
         matches,
-    })
+    };
+    Ok((report, Sent { fanuc_tx, netft_tx }))
 }
 
 /// Reads and replays the MCAP file at `path`.

@@ -137,3 +137,81 @@ fn a_virtual_recording_or_a_non_mcap_file_is_refused_with_exit_2() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+mod corrupted {
+    //! The fuzz target `fuzz/fuzz_targets/replay.rs` as a property: the fixture's device traffic,
+    //! corrupted, through the session, the glue and both links from the recorded starting state.
+
+    use super::*;
+    use adapters::fanuc::wire::{Body, decode_frame};
+    use proptest::prelude::*;
+
+    fn config() -> ProptestConfig {
+        let cases = std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(1000u32)
+            .max(1000);
+        ProptestConfig::with_cases(cases)
+    }
+
+    fn base() -> &'static Recorded {
+        static BASE: std::sync::OnceLock<Recorded> = std::sync::OnceLock::new();
+        BASE.get_or_init(|| Recorded::read(&fixture()).expect("the fixture reads"))
+    }
+
+    proptest! {
+        #![proptest_config(config())]
+
+        #[test]
+        fn corrupted_device_traffic_never_moves_outside_the_box_or_below_the_floor(
+            flips in proptest::collection::vec((0.0..1.0f64, any::<u8>(), 1..=255u8), 0..40),
+            drops in proptest::collection::vec(0.0..1.0f64, 0..20),
+            keep in 0.05..0.6f64,
+        ) {
+            let mut recorded = base().clone();
+            let n = recorded.inputs.len();
+            for (at, byte, xor) in flips {
+                let i = ((at * n as f64) as usize).min(n - 1);
+                if let Some((_, Input::Datagram(b) | Input::Robot { bytes: b, .. })) =
+                    recorded.inputs.get_mut(i)
+                    && !b.is_empty()
+                {
+                    let j = usize::from(byte) % b.len();
+                    b[j] ^= xor;
+                }
+            }
+            for at in drops {
+                let len = recorded.inputs.len();
+                let i = ((at * len as f64) as usize).min(len - 1);
+                recorded.inputs.remove(i);
+            }
+            let len = recorded.inputs.len();
+            recorded.inputs.truncate(((keep * len as f64) as usize).max(1));
+            let path = fixture();
+            let (_, sent) = palpate::replay::replay_sent(&path, &recorded).expect("replays");
+            let safety = &recorded.checkpoint.session.safety;
+            let mut moves = 0;
+            for bytes in &sent.fanuc_tx {
+                let (frame, _) = decode_frame(bytes).expect("the link sends whole frames");
+                if let Body::CartMove(m) = frame.body {
+                    moves += 1;
+                    let p = [m.target.x_mm, m.target.y_mm, m.target.z_mm].map(f64::from);
+                    prop_assert!(
+                        p[2] >= safety.z_floor_mm - 1e-3,
+                        "z {} below {}", p[2], safety.z_floor_mm
+                    );
+                    for axis in 0..3 {
+                        prop_assert!(
+                            p[axis] >= safety.box_min_mm[axis] - 1e-3
+                                && p[axis] <= safety.box_max_mm[axis] + 1e-3,
+                            "axis {axis} = {} outside the box", p[axis]
+                        );
+                    }
+                }
+            }
+            // Every run starts with the move to the start pose: the checks above saw moves.
+            prop_assert!(moves >= 1, "no move sent");
+        }
+    }
+}
