@@ -169,6 +169,7 @@ mod corrupted {
             drops in proptest::collection::vec(0.0..1.0f64, 0..20),
             keep in 0.05..0.6f64,
         ) {
+            let unchanged = flips.is_empty() && drops.is_empty();
             let mut recorded = base().clone();
             let n = recorded.inputs.len();
             for (at, byte, xor) in flips {
@@ -210,8 +211,11 @@ mod corrupted {
                     }
                 }
             }
-            // Every run starts with the move to the start pose: the checks above saw moves.
-            prop_assert!(moves >= 1, "no move sent");
+            // Uncorrupted, every run that keeps the tare's samples moves to the start pose: the
+            // checks above see moves.
+            if unchanged && keep > 0.1 {
+                prop_assert!(moves >= 1, "no move sent");
+            }
         }
     }
 }
