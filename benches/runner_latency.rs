@@ -3,7 +3,9 @@
 //! Prints the latency from a force sample's arrival to the robot command it causes (p50/p99) and
 //! the iteration-period jitter (|period − 120 ms|, p50/p99). Targets: p99 < 1 ms, jitter p99 < 2 ms.
 //!
-//! `cargo bench -p palpate --bench runner_latency` (`PALPATE_BENCH_S` sets the trial length, default 30).
+//! `cargo bench -p palpate --bench runner_latency` (`PALPATE_BENCH_S` sets the trial length, default
+//! 30; `PALPATE_BENCH_RT=N` runs the runtime's threads — runner and emulators — at SCHED_FIFO
+//! priority N, as `palpate --rt-priority N` does).
 
 use controller::Mode;
 use mock_hw::phantom::Preset;
@@ -17,11 +19,15 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(30.0);
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    let priority: Option<u8> = std::env::var("PALPATE_BENCH_RT")
+        .ok()
+        .and_then(|s| s.parse().ok());
+    let (runtime, refused) = palpate::realtime::runtime(2, priority).expect("runtime");
+    match (priority, refused) {
+        (None, _) => println!("scheduling: normal (SCHED_OTHER)"),
+        (Some(p), None) => println!("scheduling: SCHED_FIFO priority {p}"),
+        (Some(_), Some(e)) => println!("scheduling: {e}"),
+    }
     runtime.block_on(async move {
         let mut cell = CellConfig::default();
         cell.session.controller.limits.max_trial_s = seconds;

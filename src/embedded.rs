@@ -100,6 +100,19 @@ pub struct EmulatorFaults {
     pub netft: Option<NetftFaults>,
 }
 
+impl EmulatorFaults {
+    /// Checks every knob; the error names the section and the knob (`robot.reply_drop_probability`).
+    pub fn validate(&self) -> Result<(), String> {
+        if let Some(r) = &self.robot {
+            r.validate().map_err(|e| format!("[robot] {e}"))?;
+        }
+        if let Some(n) = &self.netft {
+            n.validate().map_err(|e| format!("[netft] {e}"))?;
+        }
+        Ok(())
+    }
+}
+
 /// Everything the emulators need.
 #[derive(Debug, Clone)]
 pub struct EmulatorOptions {

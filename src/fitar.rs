@@ -475,10 +475,9 @@ fn read_mcap(path: &Path, bytes: &[u8], column: &str) -> Result<SeriesFile, FitA
         message,
     };
     // Schemas per topic, from the first message of each channel.
-    let stream = || mcap::MessageStream::new(bytes).map_err(|e| mcap_err(e.to_string()));
+    let all = crate::mcapread::messages(bytes).map_err(mcap_err)?;
     let mut schemas: Vec<(String, String, String, Vec<pb::MessageType>)> = Vec::new();
-    for message in stream()? {
-        let message = message.map_err(|e| mcap_err(e.to_string()))?;
+    for message in &all {
         let topic = &message.channel.topic;
         if schemas.iter().any(|s| &s.0 == topic) {
             continue;
@@ -539,8 +538,7 @@ fn read_mcap(path: &Path, bytes: &[u8], column: &str) -> Result<SeriesFile, FitA
     let mut values = Vec::new();
     let mut times = Vec::new();
     let mut skipped_leading = 0;
-    for message in stream()? {
-        let message = message.map_err(|e| mcap_err(e.to_string()))?;
+    for message in &all {
         if message.channel.topic != topic {
             continue;
         }

@@ -203,12 +203,11 @@ impl Recorded {
             path: path.to_owned(),
             message,
         };
-        let stream = mcap::MessageStream::new(bytes).map_err(|e| mcap_err(e.to_string()))?;
+        let stream = crate::mcapread::messages(bytes).map_err(mcap_err)?;
         let mut checkpoint: Option<(u64, Checkpoint)> = None;
         let mut stamped: Vec<(u64, RawLink, Vec<u8>)> = Vec::new();
         let mut counts = [0_usize; RawLink::ALL.len()];
         for message in stream {
-            let message = message.map_err(|e| mcap_err(e.to_string()))?;
             let Some(link) = RawLink::from_topic(&message.channel.topic) else {
                 continue;
             };

@@ -202,11 +202,11 @@ mod corrupted {
                         p[2] >= safety.z_floor_mm - 1e-3,
                         "z {} below {}", p[2], safety.z_floor_mm
                     );
-                    for axis in 0..3 {
+                    for (axis, v) in p.iter().enumerate() {
                         prop_assert!(
-                            p[axis] >= safety.box_min_mm[axis] - 1e-3
-                                && p[axis] <= safety.box_max_mm[axis] + 1e-3,
-                            "axis {axis} = {} outside the box", p[axis]
+                            *v >= safety.box_min_mm[axis] - 1e-3
+                                && *v <= safety.box_max_mm[axis] + 1e-3,
+                            "axis {axis} = {v} outside the box"
                         );
                     }
                 }

@@ -55,6 +55,11 @@ pub struct Cli {
     /// Print a machine-readable JSON summary on stdout (and no progress display).
     #[arg(long, global = true)]
     pub json: bool,
+    /// Run the async runtime's threads at Linux SCHED_FIFO priority N (1-99; also
+    /// PALPATE_RT_PRIORITY): the real-time runner then wakes on time on a loaded machine. Needs
+    /// CAP_SYS_NICE or an rtprio limit; without it, a warning and normal priority.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub rt_priority: Option<u8>,
     /// The command.
     #[command(subcommand)]
     pub command: Command,
@@ -257,12 +262,26 @@ pub fn main() -> i32 {
         }
     };
     init_tracing();
-    let runtime = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-    {
-        Ok(r) => r,
+    let priority = match cli.rt_priority {
+        Some(p) => Some(p),
+        None => match std::env::var("PALPATE_RT_PRIORITY") {
+            Err(_) => None,
+            Ok(text) => match text.trim().parse::<u8>() {
+                Ok(p) if (1..=99).contains(&p) => Some(p),
+                _ => {
+                    eprintln!("palpate: PALPATE_RT_PRIORITY={text:?}: expected 1 to 99");
+                    return exit::USAGE;
+                }
+            },
+        },
+    };
+    let runtime = match crate::realtime::runtime(2, priority) {
+        Ok((r, refused)) => {
+            if let Some(e) = refused {
+                eprintln!("palpate: warning: {e}");
+            }
+            r
+        }
         Err(e) => {
             eprintln!("palpate: cannot start the async runtime: {e}");
             return exit::ERROR;
@@ -1001,7 +1020,13 @@ async fn mock(
         None => EmulatorFaults::default(),
         Some(path) => match std::fs::read_to_string(&path) {
             Ok(text) => match toml::from_str::<EmulatorFaults>(&text) {
-                Ok(f) => f,
+                Ok(f) => {
+                    if let Err(e) = f.validate() {
+                        eprintln!("palpate mock: {}: {e}", path.display());
+                        return exit::USAGE;
+                    }
+                    f
+                }
                 Err(e) => {
                     eprintln!(
                         "palpate mock: {}: {}",

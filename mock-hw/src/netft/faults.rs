@@ -4,6 +4,7 @@ use std::time::Duration;
 
 /// A time window `[start, start + duration)` in model time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Window {
     /// Start (model time).
     pub start: Duration,
@@ -37,6 +38,7 @@ impl Window {
 /// Per datagram the mock draws once and applies at most one of drop / truncate / odd length /
 /// duplicate / reorder, in that order of precedence.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct FaultOptions {
     /// Seed of the fault generator.
     pub seed: u64,
@@ -140,4 +142,25 @@ pub struct Injected {
     pub requests_ignored: u64,
     /// Start requests served.
     pub starts: u64,
+}
+
+impl FaultOptions {
+    /// Checks every knob; the error names the first bad one. A datagram is held back at most 127
+    /// datagrams (the adapter's reorder window is 128 records).
+    pub fn validate(&self) -> Result<(), crate::robot::KnobError> {
+        use crate::robot::probability;
+        probability("drop_probability", self.drop_probability)?;
+        probability("truncate_probability", self.truncate_probability)?;
+        probability("odd_length_probability", self.odd_length_probability)?;
+        probability("duplicate_probability", self.duplicate_probability)?;
+        probability("reorder_probability", self.reorder_probability)?;
+        if self.reorder_window > 127 {
+            return Err(crate::robot::KnobError {
+                field: "reorder_window",
+                value: self.reorder_window.to_string(),
+                allowed: "0 to 127",
+            });
+        }
+        Ok(())
+    }
 }

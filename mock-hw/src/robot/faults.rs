@@ -2,6 +2,7 @@
 
 /// Raise an alarm halfway through one move.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AlarmMidMove {
     /// Index (0-based, in acceptance order) of the move to interrupt.
     pub move_index: u64,
@@ -9,8 +10,10 @@ pub struct AlarmMidMove {
     pub alarm_code: i32,
 }
 
-/// Every injectable fault. `FaultKnobs::default()` is a healthy robot.
+/// Every injectable fault. `FaultKnobs::default()` is a healthy robot. In TOML or JSON every field
+/// may be left out (it takes its default); an unknown one is an error.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct FaultKnobs {
     /// Seed of the fault random stream (reply drops, segment sizes).
     pub seed: u64,
@@ -43,5 +46,45 @@ impl Default for FaultKnobs {
             state_stop_at_ms: None,
             alarm_mid_move: None,
         }
+    }
+}
+
+/// A fault knob outside its allowed range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("`{field}` = {value} is outside {allowed}")]
+pub struct KnobError {
+    /// The knob.
+    pub field: &'static str,
+    /// Its value, as text.
+    pub value: String,
+    /// What is allowed.
+    pub allowed: &'static str,
+}
+
+/// `Ok` when `p` is a probability.
+pub(crate) fn probability(field: &'static str, p: f64) -> Result<(), KnobError> {
+    if p.is_finite() && (0.0..=1.0).contains(&p) {
+        Ok(())
+    } else {
+        Err(KnobError {
+            field,
+            value: p.to_string(),
+            allowed: "[0, 1]",
+        })
+    }
+}
+
+impl FaultKnobs {
+    /// Checks every knob; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), KnobError> {
+        probability("reply_drop_probability", self.reply_drop_probability)?;
+        if self.segment_max_bytes == Some(0) {
+            return Err(KnobError {
+                field: "segment_max_bytes",
+                value: "0".into(),
+                allowed: "1 or more",
+            });
+        }
+        Ok(())
     }
 }

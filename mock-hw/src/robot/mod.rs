@@ -13,7 +13,8 @@ pub mod model;
 pub mod pair;
 pub mod server;
 
-pub use faults::{AlarmMidMove, FaultKnobs};
+pub(crate) use faults::probability;
+pub use faults::{AlarmMidMove, FaultKnobs, KnobError};
 pub use model::{Output, RobotConfig, RobotModel, Trapezoid, Workspace};
 pub use pair::Pair;
 pub use server::{RobotAddrs, RobotServer, RobotSnapshot, spawn_line, spawn_pty, spawn_tcp};
