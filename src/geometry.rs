@@ -128,4 +128,38 @@ mod tests {
         // The derived configuration is valid for every layer.
         assert!(Session::new(session, Mode::Static, std::time::Duration::ZERO).is_ok());
     }
+
+    /// The KAREL server's `ENV_*` constants (the robot-side check) equal the envelope of the
+    /// default geometry, so the three layers (PC link, KAREL, emulator) hold the same limits.
+    #[test]
+    fn karel_envelope_matches_the_default_geometry() {
+        let text = include_str!("../adapters/karel/palp_cfg.kl");
+        let value = |name: &str| -> f64 {
+            text.lines()
+                .map(str::trim)
+                .find_map(|l| {
+                    let rest = l.strip_prefix(name)?.trim_start().strip_prefix('=')?;
+                    rest.split("--").next()?.trim().parse().ok()
+                })
+                .unwrap_or_else(|| panic!("{name} not found in palp_cfg.kl"))
+        };
+        let e = CellGeometry::default().envelope();
+        for (name, expected) in [
+            ("ENV_X_MIN", e.x_min_mm),
+            ("ENV_X_MAX", e.x_max_mm),
+            ("ENV_Y_MIN", e.y_min_mm),
+            ("ENV_Y_MAX", e.y_max_mm),
+            ("ENV_Z_MIN", e.z_min_box_mm),
+            ("ENV_Z_MAX", e.z_max_mm),
+            ("ENV_Z_FLOOR", e.z_floor_mm),
+            ("ENV_STEP_MAX", e.step_max_mm),
+            ("ENV_SPD_MAX", e.speed_max_mm_s),
+        ] {
+            assert!(
+                (value(name) - expected).abs() < 1e-9,
+                "{name} = {} in palp_cfg.kl, the default geometry gives {expected}",
+                value(name)
+            );
+        }
+    }
 }
