@@ -142,6 +142,20 @@ pub enum FitArError {
     /// The fit failed (too short, constant series, bad order).
     #[error("fit-ar: {0}")]
     Fit(#[from] FitError),
+    /// The fit of a file's series failed.
+    #[error("fit-ar: {path}: {source}")]
+    FitFile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: FitError,
+    },
+    /// The file is empty.
+    #[error("fit-ar: {path}: the file is empty")]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
 }
 
 /// A series read from a file, with its sampling period when the file tells it.
@@ -180,7 +194,16 @@ pub fn read_series_file(path: &Path, column: &str) -> Result<SeriesFile, FitArEr
         path: path.to_owned(),
         source,
     })?;
-    if bytes.starts_with(MCAP_MAGIC) {
+    if bytes.is_empty() {
+        return Err(FitArError::Empty {
+            path: path.to_owned(),
+        });
+    }
+    // An `.mcap` file cut inside its magic is still an MCAP file (a truncated one), not a CSV.
+    let named_mcap = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+    if bytes.starts_with(MCAP_MAGIC) || named_mcap {
         read_mcap(path, &bytes, column)
     } else {
         read_csv(path, &bytes, column)
@@ -651,7 +674,13 @@ pub fn fit_file(
     method: FitMethod,
 ) -> Result<FitReport, FitArError> {
     let series = read_series_file(path, column)?;
-    let mut report = fit(&series.values, order, method)?;
+    let mut report = fit(&series.values, order, method).map_err(|e| match e {
+        FitArError::Fit(source) => FitArError::FitFile {
+            path: path.to_owned(),
+            source,
+        },
+        other => other,
+    })?;
     report.sample_period_ms = series.sample_period_ms;
     report.source = Some(series.source);
     Ok(report)

@@ -362,13 +362,11 @@ fn a_truncated_mcap_fails_clearly() {
             bytes.get(..cut).unwrap_or_default(),
         );
         let run = fit_ar(&file, &[]);
-        // Cut inside the 8-byte magic, the file is no longer recognised as MCAP (it is then read,
-        // and refused, as CSV).
-        let kind = if cut < 8 { "CSV" } else { "MCAP" };
+        // Even cut inside its 8-byte magic, a `.mcap` file is read (and refused) as MCAP.
         assert_fails_clearly(
             &run,
             &format!("truncated at {cut} of {n} bytes"),
-            &[&file.display().to_string(), kind],
+            &[&file.display().to_string(), "MCAP"],
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
