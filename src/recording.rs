@@ -276,6 +276,21 @@ pub struct RecorderOptions {
     pub raw_bytes: bool,
 }
 
+impl RecorderOptions {
+    /// Options for a run whose clock reads `now` at this moment: its zero maps to the Unix time
+    /// `now` ago (the real-time runner's recordings carry wall-clock log times).
+    pub fn real_time(now: Duration, live: Option<std::net::SocketAddr>, raw_bytes: bool) -> Self {
+        let unix_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+        Self {
+            epoch_unix_ns: unix_ns.saturating_sub(u64::try_from(now.as_nanos()).unwrap_or(0)),
+            live,
+            raw_bytes,
+        }
+    }
+}
+
 impl Default for RecorderOptions {
     fn default() -> Self {
         // 2026-01-01T00:00:00Z: a fixed epoch, so virtual-time recordings are reproducible.

@@ -8,7 +8,7 @@ pub mod report;
 use std::io::{IsTerminal, Write};
 use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use controller::{EndReason, Mode, Phase};
@@ -630,12 +630,6 @@ fn replay(file: &Path, json: bool) -> i32 {
     }
 }
 
-fn unix_now_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
-}
-
 /// Runs one trial on a connection with a recording and figures.
 #[allow(
     clippy::too_many_arguments,
@@ -650,12 +644,7 @@ async fn recorded_trial(
     live: Option<SocketAddr>,
     spinner: &mut Spinner,
 ) -> Result<(TrialResult, TrialSummary), i32> {
-    let options = RecorderOptions {
-        epoch_unix_ns: unix_now_ns()
-            .saturating_sub(u64::try_from(conn.now().as_nanos()).unwrap_or(0)),
-        live,
-        raw_bytes: cell.recording.raw_bytes,
-    };
+    let options = RecorderOptions::real_time(conn.now(), live, cell.recording.raw_bytes);
     let mut recorder = Recorder::create(out, name, options).map_err(|e| {
         eprintln!("palpate: {e}");
         exit::ERROR

@@ -9,7 +9,7 @@
 
 use std::path::PathBuf;
 use std::sync::Mutex;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use mock_hw::phantom::Preset;
 
@@ -131,12 +131,6 @@ impl CellTrialRunner {
     }
 }
 
-fn unix_now_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
-}
-
 impl TrialRunner for CellTrialRunner {
     fn run_trial(&self, spec: &TrialSpec) -> Result<TrialResult, ExperimentError> {
         let mode = mode_of(spec)?;
@@ -173,12 +167,7 @@ impl TrialRunner for CellTrialRunner {
             let mut recorder = Recorder::create(
                 &self.trials_dir,
                 &name,
-                RecorderOptions {
-                    epoch_unix_ns: unix_now_ns()
-                        .saturating_sub(u64::try_from(conn.now().as_nanos()).unwrap_or(0)),
-                    live: None,
-                    raw_bytes: cell.recording.raw_bytes,
-                },
+                RecorderOptions::real_time(conn.now(), None, cell.recording.raw_bytes),
             )
             .map_err(|e| fail(e.to_string()))?;
             let mut collect = Collect::default();
