@@ -92,6 +92,32 @@ fn draw_err(figure: &'static str) -> impl Fn(String) -> FigureError {
     move |message| FigureError::Draw { figure, message }
 }
 
+/// Our chart on a white `root`: the title, margins and label areas every figure shares, on
+/// `x` × `y` (f64 ranges).
+fn chart<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    err: &impl Fn(String) -> FigureError,
+) -> Result<
+    ChartContext<
+        'a,
+        SVGBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    FigureError,
+> {
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x, y)
+        .map_err(|e| err(e.to_string()))
+}
+
 /// Stiffness (or any y) traces against time, with an optional dotted horizontal reference line (the
 /// static stiffness), as in the paper's Fig. 6.
 pub fn traces_svg(
@@ -110,14 +136,7 @@ pub fn traces_svg(
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(64)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| err(e.to_string()))?;
+        let mut chart = chart(&root, title, x0..x1, y0..y1, &err)?;
         chart
             .configure_mesh()
             .x_desc(x_label)
@@ -181,14 +200,7 @@ pub fn bars_svg(title: &str, y_label: &str, bars: &[Bar]) -> Result<String, Figu
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(64)
-            .build_cartesian_2d(-0.5..(bars.len() as f64 - 0.5), y0..y1)
-            .map_err(|e| err(e.to_string()))?;
+        let mut chart = chart(&root, title, -0.5..(bars.len() as f64 - 0.5), y0..y1, &err)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -252,14 +264,7 @@ pub fn scatter_svg(
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(64)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| err(e.to_string()))?;
+        let mut chart = chart(&root, title, x0..x1, y0..y1, &err)?;
         chart
             .configure_mesh()
             .x_desc(x_label)
