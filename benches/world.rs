@@ -111,10 +111,22 @@ fn summary(kind: &str, runs: &[Timed]) {
         .iter()
         .filter_map(|t| t.cpu_s.map(|c| t.report.sim_s / c))
         .collect();
+    // The CPU clock may tick coarsely (whole milliseconds on some kernels): the ratio of the sums
+    // over every seed is the steadier figure.
+    let cpu_total_s: f64 = runs.iter().filter_map(|t| t.cpu_s).sum();
+    let sim_with_cpu_s: f64 = runs
+        .iter()
+        .filter(|t| t.cpu_s.is_some())
+        .map(|t| t.report.sim_s)
+        .sum();
     let cpu = if cpu_rtf.is_empty() {
         String::new()
     } else {
-        format!(" | on CPU time: median {:.0}x", median(&mut cpu_rtf))
+        format!(
+            " | on CPU time: median {:.0}x, all seeds together {:.0}x",
+            median(&mut cpu_rtf),
+            sim_with_cpu_s / cpu_total_s
+        )
     };
     println!(
         "{kind:<10} over {} seeds: {:.1} s simulated (median); real-time factor median {:.0}x, min {:.0}x; trials/s median {:.1}, min {:.1}{cpu}",

@@ -1,10 +1,17 @@
 //! Runs autonomous world trials in a loop, for profiling (`cargo run --release --example world_profile [n] [threshold_kpa]`).
 //!
 //! Prints each trial's seed, simulated seconds, loop steps, trace items and trace hash, then the
-//! total real-time factor.
+//! total real-time factor (on wall time and, where Linux reports it, on CPU time). `QUIET=1` prints
+//! only the total.
 use controller::Mode;
 use palpate::trace::NullSink;
 use palpate::world::{World, WorldConfig};
+
+/// CPU time of this process so far, nanoseconds (Linux `/proc/self/schedstat`), if known.
+fn cpu_ns() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/schedstat").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
 
 fn main() {
     let n: u32 = std::env::args()
@@ -16,6 +23,7 @@ fn main() {
         .and_then(|a| a.parse().ok())
         .unwrap_or(53.0);
     let quiet = std::env::var_os("QUIET").is_some();
+    let cpu0 = cpu_ns();
     let t0 = std::time::Instant::now();
     let mut sim = 0.0;
     for seed in 0..n {
@@ -34,8 +42,12 @@ fn main() {
         sim += r.sim_s;
     }
     let wall = t0.elapsed().as_secs_f64();
+    let cpu = cpu_ns().zip(cpu0).map_or_else(String::new, |(b, a)| {
+        let cpu_s = b.saturating_sub(a) as f64 * 1e-9;
+        format!(", {cpu_s:.3} s CPU: {:.0}x on CPU time", sim / cpu_s)
+    });
     println!(
-        "{n} trials, {sim:.1} s simulated in {wall:.3} s wall: {:.0}x real time",
+        "{n} trials, {sim:.1} s simulated in {wall:.3} s wall: {:.0}x real time{cpu}",
         sim / wall
     );
 }

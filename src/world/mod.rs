@@ -248,6 +248,29 @@ impl TraceHash {
         self.word(v.to_bits());
     }
 
+    /// Adds several words: exactly `word` for each in turn, with the pairs mixed without the
+    /// pending-word bookkeeping in between.
+    #[inline]
+    fn words(&mut self, mut ws: &[u64]) {
+        if let Some(a) = self.pending.take() {
+            let Some((&b, rest)) = ws.split_first() else {
+                self.pending = Some(a);
+                return;
+            };
+            self.mix(a, b);
+            ws = rest;
+        }
+        let mut pairs = ws.chunks_exact(2);
+        for pair in &mut pairs {
+            if let &[a, b] = pair {
+                self.mix(a, b);
+            }
+        }
+        if let &[last] = pairs.remainder() {
+            self.pending = Some(last);
+        }
+    }
+
     /// Mixes a byte string in: its 8-byte words (the last one zero-padded), then its length.
     fn bytes(&mut self, bytes: &[u8]) {
         let mut chunks = bytes.chunks_exact(8);
@@ -293,21 +316,33 @@ struct Hashing<'a> {
 impl TraceSink for Hashing<'_> {
     fn record(&mut self, t: Duration, item: TraceItem<'_>) {
         self.items += 1;
-        self.hash
-            .word(u64::try_from(t.as_nanos()).unwrap_or(u64::MAX));
+        let t_ns = u64::try_from(t.as_nanos()).unwrap_or(u64::MAX);
         match item {
             // The hot items are hashed field by field: a 1 kHz run stays fast.
             TraceItem::Force {
                 sample,
                 normal_force_n,
             } => {
-                self.hash.word(1);
-                self.hash.word(u64::from(sample.rdt_sequence));
-                for v in sample.wrench {
-                    self.hash.f64(v);
-                }
-                self.hash.f64(normal_force_n);
+                let w = sample.wrench.map(f64::to_bits);
+                self.hash.words(&[
+                    t_ns,
+                    1,
+                    u64::from(sample.rdt_sequence),
+                    w[0],
+                    w[1],
+                    w[2],
+                    w[3],
+                    w[4],
+                    w[5],
+                    normal_force_n.to_bits(),
+                ]);
+                self.inner.record(t, item);
+                return;
             }
+            _ => self.hash.word(t_ns),
+        }
+        match item {
+            TraceItem::Force { .. } => {}
             TraceItem::RobotState {
                 position_mm,
                 wpr,
@@ -372,6 +407,30 @@ pub struct World {
     robot_next: Duration,
     /// The robot side was touched since `robot_next` was computed.
     robot_dirty: bool,
+    /// The robot model was touched after the probe last followed it (the probe must follow again).
+    probe_stale: bool,
+    /// Cached deadlines of the sensor side, each recomputed right after the world touched its part
+    /// (nothing else touches them): the Net F/T link's timeout, the box's next datagram, and the
+    /// two directions of the sensor link.
+    netft_next: Option<Duration>,
+    box_next: Option<Duration>,
+    sensor_down_next: Option<Duration>,
+    sensor_up_next: Option<Duration>,
+}
+
+/// The earlier of `a` and `b` (`b` absent: `a`).
+#[inline]
+fn earlier(a: Duration, b: Option<Duration>) -> Duration {
+    match b {
+        Some(b) if b < a => b,
+        _ => a,
+    }
+}
+
+/// `t` is set and not later than `now`.
+#[inline]
+fn due(t: Option<Duration>, now: Duration) -> bool {
+    t.is_some_and(|t| t <= now)
 }
 
 impl std::fmt::Debug for World {
@@ -509,6 +568,8 @@ impl World {
             ..NetftLinkConfig::default()
         });
         netft.start(now);
+        let netft_next = netft.poll_timeout();
+        let box_next = netft_box.next_deadline();
 
         let f = &config.faults;
         let d = config.link_delay_ms;
@@ -575,6 +636,11 @@ impl World {
             estop_at,
             robot_next: now,
             robot_dirty: true,
+            probe_stale: true,
+            netft_next,
+            box_next,
+            sensor_down_next: None,
+            sensor_up_next: None,
         })
     }
 
@@ -590,17 +656,11 @@ impl World {
 
     fn robot_side_deadline(&self) -> Duration {
         let mut next = self.fanuc.poll_timeout().min(self.robot.next_deadline());
-        let candidates = [
-            self.robot_down[0].next_deadline(),
-            self.robot_down[1].next_deadline(),
-            self.robot_up.next_deadline(),
-            self.alarm_at.map(|(t, _)| t),
-            self.estop_at,
-        ];
-        for t in candidates.into_iter().flatten() {
-            next = next.min(t);
-        }
-        next
+        next = earlier(next, self.robot_down[0].next_deadline());
+        next = earlier(next, self.robot_down[1].next_deadline());
+        next = earlier(next, self.robot_up.next_deadline());
+        next = earlier(next, self.alarm_at.map(|(t, _)| t));
+        earlier(next, self.estop_at)
     }
 
     fn next_deadline(&mut self) -> Duration {
@@ -609,17 +669,15 @@ impl World {
             self.robot_dirty = false;
         }
         debug_assert_eq!(self.robot_next, self.robot_side_deadline());
-        let mut next = self.robot_next;
-        let candidates = [
-            self.session.poll_timeout(),
-            self.netft.poll_timeout(),
-            self.netft_box.next_deadline(),
-            self.sensor_down.next_deadline(),
-            self.sensor_up.next_deadline(),
-        ];
-        for t in candidates.into_iter().flatten() {
-            next = next.min(t);
-        }
+        debug_assert_eq!(self.netft_next, self.netft.poll_timeout());
+        debug_assert_eq!(self.box_next, self.netft_box.next_deadline());
+        debug_assert_eq!(self.sensor_down_next, self.sensor_down.next_deadline());
+        debug_assert_eq!(self.sensor_up_next, self.sensor_up.next_deadline());
+        let mut next = earlier(self.robot_next, self.session.poll_timeout());
+        next = earlier(next, self.netft_next);
+        next = earlier(next, self.box_next);
+        next = earlier(next, self.sensor_down_next);
+        next = earlier(next, self.sensor_up_next);
         next.max(self.now)
     }
 
@@ -705,22 +763,27 @@ impl World {
             self.robot.advance(now);
         }
 
-        // The probe follows (every step: anything that moved the tool shows here).
-        let pose = self.robot.tool_position();
-        let tip_mm = [
-            f64::from(pose.x_mm),
-            f64::from(pose.y_mm),
-            f64::from(pose.z_mm),
-        ];
-        self.robot_min_z_mm = self.robot_min_z_mm.min(tip_mm[2]);
-        let wpr = Wpr {
-            w_deg: f64::from(pose.w_deg),
-            p_deg: f64::from(pose.p_deg),
-            r_deg: f64::from(pose.r_deg),
-        };
-        self.netft_box
-            .source_mut()
-            .set_probe(ProbePose { tip_mm, wpr });
+        // The probe follows (anything that moved the tool shows here). Only the robot side moves
+        // the tool: when it was not touched since the probe last followed, the pose is the same.
+        if robot_due || self.probe_stale {
+            let pose = self.robot.tool_position();
+            let tip_mm = [
+                f64::from(pose.x_mm),
+                f64::from(pose.y_mm),
+                f64::from(pose.z_mm),
+            ];
+            self.robot_min_z_mm = self.robot_min_z_mm.min(tip_mm[2]);
+            let wpr = Wpr {
+                w_deg: f64::from(pose.w_deg),
+                p_deg: f64::from(pose.p_deg),
+                r_deg: f64::from(pose.r_deg),
+            };
+            self.netft_box
+                .source_mut()
+                .set_probe(ProbePose { tip_mm, wpr });
+        }
+        // The robot side below may move the tool after the probe followed it.
+        self.probe_stale = robot_due;
 
         if robot_due {
             // PC → robot bytes arrive.
@@ -750,36 +813,57 @@ impl World {
             self.drain_bridge(sink);
         }
 
+        // The sensor side. Each part is only called when its cached deadline has come (or, for
+        // the link's requests, when it may have queued one): otherwise the call would be a no-op.
         // PC → box requests arrive; the box samples the tissue and sends.
-        while let Some(bytes) = self.sensor_up.poll_deliver(now) {
-            let _ = self.netft_box.handle_rdt_request(now, PC_ADDR, &bytes);
+        if due(self.sensor_up_next, now) {
+            while let Some(bytes) = self.sensor_up.poll_deliver(now) {
+                let _ = self.netft_box.handle_rdt_request(now, PC_ADDR, &bytes);
+            }
+            self.sensor_up_next = self.sensor_up.next_deadline();
+            self.box_next = self.netft_box.next_deadline();
         }
         // The box advances lazily on every call: when none of its deadlines has come, polling it
         // changes nothing (the next call catches up), so only poll when one has.
-        while self.netft_box.next_deadline().is_some_and(|t| t <= now) {
-            let Some((_, datagram)) = self.netft_box.poll_datagram(now) else {
-                break;
-            };
-            self.sensor_down.send(now, datagram);
-        }
-        while let Some(datagram) = self.sensor_down.poll_deliver(now) {
-            if record_raw {
-                sink.record(
-                    now,
-                    TraceItem::Raw {
-                        link: RawLink::NetftFromBox,
-                        bytes: &datagram,
-                    },
-                );
+        if due(self.box_next, now) {
+            loop {
+                let Some((_, datagram)) = self.netft_box.poll_datagram(now) else {
+                    self.box_next = self.netft_box.next_deadline();
+                    break;
+                };
+                self.sensor_down.send(now, datagram);
+                self.box_next = self.netft_box.next_deadline();
+                if !due(self.box_next, now) {
+                    break;
+                }
             }
-            let _ = self.netft.handle_datagram(now, &datagram);
-            self.netft_box.recycle(datagram);
-            self.drain_netft(sink);
+            self.sensor_down_next = self.sensor_down.next_deadline();
         }
-        if self.netft.poll_timeout().is_some_and(|t| now >= t) {
+        if due(self.sensor_down_next, now) {
+            while let Some(datagram) = self.sensor_down.poll_deliver(now) {
+                if record_raw {
+                    sink.record(
+                        now,
+                        TraceItem::Raw {
+                            link: RawLink::NetftFromBox,
+                            bytes: &datagram,
+                        },
+                    );
+                }
+                let _ = self.netft.handle_datagram(now, &datagram);
+                self.netft_box.recycle(datagram);
+                self.drain_netft(sink);
+            }
+            self.sensor_down_next = self.sensor_down.next_deadline();
+            self.netft_next = self.netft.poll_timeout();
+        }
+        if due(self.netft_next, now) {
             self.netft.handle_timeout(now);
+            self.drain_netft(sink);
+            self.netft_next = self.netft.poll_timeout();
         }
-        self.drain_netft(sink);
+        // Requests are queued by the link's start and timeouts (a cheap check when there is none).
+        let mut sent = false;
         while let Some(request) = self.netft.poll_transmit() {
             if record_raw {
                 sink.record(
@@ -791,6 +875,10 @@ impl World {
                 );
             }
             self.sensor_up.send(now, request.to_vec());
+            sent = true;
+        }
+        if sent {
+            self.sensor_up_next = self.sensor_up.next_deadline();
         }
 
         // The session's own deadlines.
@@ -886,5 +974,40 @@ impl World {
             }
         }
         self.drain_bridge(sink);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn words_hash_exactly_like_one_word_at_a_time() {
+        // Every split of a stream of words into batches gives the hash of the word-wise stream,
+        // whatever the parity before a batch.
+        let stream: Vec<u64> = (0..23_u64)
+            .map(|i| i.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ (i << 7))
+            .collect();
+        let mut one = TraceHash::new();
+        for &w in &stream {
+            one.word(w);
+        }
+        for first in 0..stream.len() {
+            for second in first..stream.len() {
+                let mut batched = TraceHash::new();
+                batched.words(&stream[..first]);
+                batched.words(&stream[first..second]);
+                batched.words(&stream[second..]);
+                assert_eq!(batched.finish(), one.finish(), "split at {first}, {second}");
+                assert_eq!(batched.pending, one.pending);
+            }
+        }
+        let mut other = TraceHash::new();
+        other.words(&stream[1..]);
+        assert_ne!(
+            other.finish(),
+            one.finish(),
+            "a different stream hashes differently"
+        );
     }
 }

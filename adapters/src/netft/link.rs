@@ -379,6 +379,15 @@ const fn si_per_count(scaling: &Scaling) -> [f64; 2] {
 
 const TRANSMIT_CAPACITY: usize = 8;
 
+/// The earlier of two optional times (an absent one never wins).
+#[inline]
+fn earliest(a: Option<Time>, b: Option<Time>) -> Option<Time> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
 impl Link {
     /// A new, idle link.
     #[must_use]
@@ -466,6 +475,7 @@ impl Link {
 
     /// Events waiting in the queue.
     #[must_use]
+    #[inline]
     pub fn pending_events(&self) -> usize {
         self.events.len()
     }
@@ -545,17 +555,20 @@ impl Link {
     }
 
     /// The next request to send, if any.
+    #[inline]
     pub fn poll_transmit(&mut self) -> Option<[u8; wire::RDT_REQUEST_LEN]> {
         self.transmit.pop_front()
     }
 
     /// The next event, if any.
+    #[inline]
     pub fn poll_event(&mut self) -> Option<LinkEvent> {
         self.events.pop_front()
     }
 
     /// The earliest time at which [`Link::handle_timeout`] has work to do.
     #[must_use]
+    #[inline]
     pub fn poll_timeout(&self) -> Option<Time> {
         let stale = match self.state {
             LinkState::Streaming => self.last_valid_at.map(|t| t + self.stale_bound),
@@ -565,10 +578,7 @@ impl Link {
             Tare::Collecting { until, .. } => Some(until),
             Tare::Idle => None,
         };
-        [stale, self.next_retry_at, tare]
-            .into_iter()
-            .flatten()
-            .min()
+        earliest(earliest(stale, self.next_retry_at), tare)
     }
 
     fn retry_interval(&self) -> Duration {

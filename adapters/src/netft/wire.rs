@@ -244,6 +244,7 @@ pub struct RdtRecord {
 impl RdtRecord {
     /// Encodes the record into 36 bytes.
     #[must_use]
+    #[inline]
     pub fn encode(&self) -> [u8; RDT_RECORD_LEN] {
         let mut out = [0u8; RDT_RECORD_LEN];
         self.encode_into(&mut out);
@@ -251,6 +252,7 @@ impl RdtRecord {
     }
 
     /// Encodes the record into a 36-byte array.
+    #[inline]
     pub fn encode_into(&self, out: &mut [u8; RDT_RECORD_LEN]) {
         out[0..4].copy_from_slice(&self.rdt_sequence.to_be_bytes());
         out[4..8].copy_from_slice(&self.ft_sequence.to_be_bytes());
@@ -261,6 +263,7 @@ impl RdtRecord {
     }
 
     /// Appends the 36 record bytes to a buffer.
+    #[inline]
     pub fn append_to(&self, buf: &mut Vec<u8>) {
         buf.extend_from_slice(&self.encode());
     }
@@ -755,18 +758,59 @@ impl Scaling {
         out
     }
 
-    /// `[N, N·m]` → counts, rounded and saturated to i32.
+    /// `[N, N·m]` → counts, rounded (half away from zero) and saturated to i32.
     #[must_use]
     pub fn to_counts(&self, wrench_si: &[f64; 6]) -> [i32; 6] {
-        let f = self.force_n_per_count();
-        let t = self.torque_nm_per_count();
-        let mut out = [0i32; 6];
-        for (i, (o, w)) in out.iter_mut().zip(wrench_si).enumerate() {
-            let v = (w / if i < 3 { f } else { t }).round();
-            // `as` saturates for floats and maps NaN to 0.
-            *o = v as i32;
-        }
-        out
+        counts_from_si(
+            wrench_si,
+            self.force_n_per_count(),
+            self.torque_nm_per_count(),
+        )
+    }
+}
+
+/// [`Scaling::to_counts`] with its two factors given ([`Scaling::force_n_per_count`],
+/// [`Scaling::torque_nm_per_count`]): an encoder that converts every sample computes them once.
+/// The result is exactly `to_counts`'s.
+#[must_use]
+#[inline]
+pub fn counts_from_si(
+    wrench_si: &[f64; 6],
+    force_n_per_count: f64,
+    torque_nm_per_count: f64,
+) -> [i32; 6] {
+    let mut out = [0i32; 6];
+    for (i, (o, w)) in out.iter_mut().zip(wrench_si).enumerate() {
+        *o = round_to_i32(
+            w / if i < 3 {
+                force_n_per_count
+            } else {
+                torque_nm_per_count
+            },
+        );
+    }
+    out
+}
+
+/// `v.round() as i32` (half away from zero, saturating, NaN → 0), without the call to `round`
+/// that the baseline x86-64 target makes for it (it has no rounding instruction).
+#[inline]
+fn round_to_i32(v: f64) -> i32 {
+    /// 1.5 · 2^52: `(v + M) − M` rounds `v` to an integer, ties to even, exactly for |v| < 2^51.
+    const M: f64 = 6_755_399_441_055_744.0;
+    /// 2^51.
+    const EXACT_BELOW: f64 = 2_251_799_813_685_248.0;
+    if v.abs() < EXACT_BELOW {
+        let even = (v + M) - M;
+        // `v − even` is exact; it is ±0.5 only at a tie, where half away from zero differs from
+        // half to even when `even` went toward zero.
+        let off = v - even;
+        let r = even + f64::from(u8::from(off == 0.5 && v > 0.0))
+            - f64::from(u8::from(off == -0.5 && v < 0.0));
+        r as i32
+    } else {
+        // Integral already (or infinite or NaN): `as` saturates and maps NaN to 0.
+        v as i32
     }
 }
 
@@ -1095,4 +1139,92 @@ impl WriteReply {
 #[must_use]
 pub const fn seq_delta(from: u32, to: u32) -> i32 {
     to.wrapping_sub(from) as i32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The reference: what `to_counts` computed before it had its own rounding.
+    fn reference(v: f64) -> i32 {
+        v.round() as i32
+    }
+
+    #[test]
+    fn rounding_matches_f64_round_at_the_edges() {
+        let edges = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.499_999_999_999_999_94,
+            -0.499_999_999_999_999_94,
+            0.500_000_000_000_000_1,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            2_251_799_813_685_247.5,
+            -2_251_799_813_685_247.5,
+            2_251_799_813_685_248.5,
+            9_007_199_254_740_993.0,
+            2_147_483_646.5,
+            2_147_483_647.49,
+            2_147_483_647.5,
+            -2_147_483_648.5,
+            -2_147_483_648.49,
+            1e300,
+            -1e300,
+            f64::MIN_POSITIVE,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for v in edges {
+            assert_eq!(round_to_i32(v), reference(v), "{v:e}");
+        }
+    }
+
+    fn cases() -> ProptestConfig {
+        let env = std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0);
+        ProptestConfig::with_cases(env.max(10_000))
+    }
+
+    proptest! {
+        #![proptest_config(cases())]
+
+        #[test]
+        fn rounding_matches_f64_round_everywhere(bits in any::<u64>()) {
+            let v = f64::from_bits(bits);
+            prop_assert_eq!(round_to_i32(v), reference(v));
+        }
+
+        #[test]
+        fn rounding_matches_f64_round_near_halves(k in -3_000_000_000_i64..3_000_000_000, ulps in -2_i64..=2) {
+            let half = k as f64 + 0.5;
+            let v = f64::from_bits((half.to_bits() as i64 + ulps) as u64);
+            prop_assert_eq!(round_to_i32(v), reference(v));
+        }
+
+        #[test]
+        fn counts_from_si_is_to_counts(w in proptest::array::uniform6(-40.0_f64..40.0), cpf in 1_u32..10_000_000, cpt in 1_u32..10_000_000) {
+            let s = Scaling { counts_per_force: cpf, counts_per_torque: cpt, ..Scaling::default() };
+            let expected: Vec<i32> = w
+                .iter()
+                .enumerate()
+                .map(|(i, x)| {
+                    let per = if i < 3 { s.force_n_per_count() } else { s.torque_nm_per_count() };
+                    reference(x / per)
+                })
+                .collect();
+            prop_assert_eq!(s.to_counts(&w).to_vec(), expected);
+        }
+    }
 }

@@ -41,6 +41,11 @@ pub struct Calibration {
     pub date: String,
 }
 
+/// [`Calibration::nano17_si_12_0_12`]'s sensing ranges and scale factors, for a box without
+/// calibrations (which [`NetFtBox`] reads as that calibration).
+const NANO17_RANGE_SI: [f64; 6] = [12.0, 12.0, 17.0, 0.12, 0.12, 0.12];
+const NANO17_SCALE_FACTORS: [u16; 6] = [15_260, 15_260, 15_260, 92, 92, 92];
+
 impl Calibration {
     /// Nano17 SI-12-0.12: ±12 N (Fx, Fy), ±17 N (Fz), ±120 N·mm.
     #[must_use]
@@ -48,10 +53,10 @@ impl Calibration {
         Self {
             serial: "FT24093".into(),
             part: "SI-12-0.12".into(),
-            range_si: [12.0, 12.0, 17.0, 0.12, 0.12, 0.12],
+            range_si: NANO17_RANGE_SI,
             calcpf: 1_000_000,
             calcpt: 1_000,
-            scale_factors: [15_260, 15_260, 15_260, 92, 92, 92],
+            scale_factors: NANO17_SCALE_FACTORS,
             date: "2026-01-15".into(),
         }
     }
@@ -342,6 +347,36 @@ pub struct NetFtBox<S> {
     spare: Vec<Vec<u8>>,
     /// The last tick asked of `tick_time` and its time since power-up.
     tick_memo: Cell<Option<(u64, Duration)>>,
+    /// The fault knobs draw nothing and change no datagram ([`faults_quiet`]), kept up to date by
+    /// [`NetFtBox::new`] and [`NetFtBox::set_faults`].
+    faults_quiet: bool,
+    /// The last scaling `measure` converted with, and its newtons per force count and newton-metres
+    /// per torque count (exactly [`Scaling::to_counts`]'s factors).
+    per_count_memo: Option<(Scaling, [f64; 2])>,
+}
+
+/// True when `f` injects nothing into a datagram: every probability at zero and no jitter, so the
+/// per-datagram draw would pick nothing and the fault generator serves nothing else.
+fn faults_quiet(f: &FaultOptions) -> bool {
+    f.jitter == Duration::ZERO
+        && [
+            f.drop_probability,
+            f.truncate_probability,
+            f.odd_length_probability,
+            f.duplicate_probability,
+            f.reorder_probability,
+        ]
+        .iter()
+        .all(|p| p.max(0.0) == 0.0)
+}
+
+/// The earlier of two optional times (an absent one never wins).
+#[inline]
+fn earliest(a: Option<Duration>, b: Option<Duration>) -> Option<Duration> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
 }
 
 /// Most recycled datagram buffers kept.
@@ -356,10 +391,6 @@ pub fn rounded_rate_hz(internal_rate_hz: u32, requested_hz: u32) -> (u32, u64) {
     let n = (internal / req).max(1);
     let rate = (f64::from(internal) / f64::from(n)).round() as u32;
     (rate, u64::from(n))
-}
-
-fn gaussian(rng: &mut NoiseRng) -> f64 {
-    super::noise::standard_normal(rng)
 }
 
 impl<S: ForceSource> NetFtBox<S> {
@@ -379,6 +410,7 @@ impl<S: ForceSource> NetFtBox<S> {
             tcp_transform: None,
         };
         Self {
+            faults_quiet: faults_quiet(&opts.faults),
             fault_rng: ChaCha8Rng::seed_from_u64(opts.faults.seed),
             noise_rng: NoiseRng::seed_from_u64(opts.noise_seed),
             power_on: opts.power_on,
@@ -397,6 +429,7 @@ impl<S: ForceSource> NetFtBox<S> {
             last_status: Status::HEALTHY,
             spare: Vec::new(),
             tick_memo: Cell::new(None),
+            per_count_memo: None,
         }
     }
 
@@ -428,6 +461,7 @@ impl<S: ForceSource> NetFtBox<S> {
         self.fault_rng = ChaCha8Rng::seed_from_u64(faults.seed);
         self.stall_entered = false;
         self.reboot_done = false;
+        self.faults_quiet = faults_quiet(&faults);
         self.opts.faults = faults;
     }
 
@@ -531,6 +565,20 @@ impl<S: ForceSource> NetFtBox<S> {
             .unwrap_or_default()
     }
 
+    /// [`Scaling::force_n_per_count`] and [`Scaling::torque_nm_per_count`] of the active scaling,
+    /// recomputed only when the scaling changed (this runs for every sample).
+    fn per_count(&mut self) -> [f64; 2] {
+        let scaling = self.scaling();
+        match self.per_count_memo {
+            Some((memo, factors)) if memo == scaling => factors,
+            _ => {
+                let factors = [scaling.force_n_per_count(), scaling.torque_nm_per_count()];
+                self.per_count_memo = Some((scaling, factors));
+                factors
+            }
+        }
+    }
+
     fn calibration(&self) -> Calibration {
         self.calibration_ref()
             .cloned()
@@ -547,34 +595,20 @@ impl<S: ForceSource> NetFtBox<S> {
             .or_else(|| self.opts.calibrations.first())
     }
 
-    /// Sensing ranges and 16-bit scale factors of the active calibration, without cloning it (this
-    /// runs for every sample).
-    fn calibration_limits(&self) -> ([f64; 6], [u16; 6]) {
-        match self.calibration_ref() {
-            Some(c) => (c.range_si, c.scale_factors),
-            None => {
-                let c = Calibration::nano17_si_12_0_12();
-                (c.range_si, c.scale_factors)
-            }
-        }
-    }
-
     /// Raw counts (bias removed) and status for time `t`; `noise` adds sensor noise.
     fn measure(&mut self, t: Duration, noise: bool) -> ([i32; 6], Status, bool) {
         let mut w = self.source.wrench_at(t);
         if noise {
-            for (i, x) in w.iter_mut().enumerate() {
-                let sd = if i < 3 {
-                    self.opts.noise_force_n
-                } else {
-                    self.opts.noise_torque_nm
-                };
-                if sd > 0.0 {
-                    *x += sd * gaussian(&mut self.noise_rng);
-                }
-            }
+            super::noise::add_noise(
+                &mut self.noise_rng,
+                &mut w,
+                self.opts.noise_force_n,
+                self.opts.noise_torque_nm,
+            );
         }
-        let (range_si, scale_factors) = self.calibration_limits();
+        let range_si = self
+            .calibration_ref()
+            .map_or(NANO17_RANGE_SI, |c| c.range_si);
         let mut saturated = false;
         for (x, r) in w.iter_mut().zip(range_si) {
             if !x.is_finite() {
@@ -585,11 +619,14 @@ impl<S: ForceSource> NetFtBox<S> {
                 saturated = true;
             }
         }
-        let mut counts = self.scaling().to_counts(&w);
+        let [per_force, per_torque] = self.per_count();
+        let mut counts = wire::counts_from_si(&w, per_force, per_torque);
         for (c, b) in counts.iter_mut().zip(self.settings.bias_counts) {
             *c = c.wrapping_sub(b);
         }
-        self.check_thresholds(&counts, &scale_factors);
+        if self.settings.mc_enable != 0 {
+            self.check_thresholds(&counts);
+        }
         let mut status = 0u32;
         if saturated {
             status |= Status::ERROR_SUMMARY | Status::SATURATION;
@@ -600,10 +637,13 @@ impl<S: ForceSource> NetFtBox<S> {
         (counts, Status(status), saturated)
     }
 
-    fn check_thresholds(&mut self, counts: &[i32; 6], scale_factors: &[u16; 6]) {
+    fn check_thresholds(&mut self, counts: &[i32; 6]) {
         if self.settings.mc_enable == 0 {
             return;
         }
+        let scale_factors = self
+            .calibration_ref()
+            .map_or(NANO17_SCALE_FACTORS, |c| c.scale_factors);
         for (i, th) in self.settings.thresholds.iter().enumerate() {
             let Some(th) = th else { continue };
             if self.settings.mc_enable & (1u16 << i) == 0 {
@@ -691,19 +731,23 @@ impl<S: ForceSource> NetFtBox<S> {
             }
             return;
         }
-        let Some(mut s) = self.stream.take() else {
+        // The stream stays in place; its counters are advanced in locals (nothing the records
+        // are measured with reads the stream) and written back after the loop.
+        let Some(s) = self.stream.as_ref() else {
             return;
         };
+        let (peer, id, per_datagram, decimation) = (s.peer, s.id, s.per_datagram, s.decimation);
+        let (mut next_rdt, mut next_tick) = (s.next_rdt, s.next_tick);
         // Records are encoded straight into a recycled buffer (see [`NetFtBox::recycle`]).
         let mut bytes = self.spare.pop().unwrap_or_default();
         bytes.clear();
-        bytes.reserve(s.per_datagram as usize * wire::RDT_RECORD_LEN);
-        let first_rdt = s.next_rdt;
+        bytes.reserve(per_datagram as usize * wire::RDT_RECORD_LEN);
+        let first_rdt = next_rdt;
         let mut n = 0u32;
         let mut saturated = 0u32;
         let mut forced = 0u32;
-        for _ in 0..s.per_datagram {
-            let t = self.tick_time(s.next_tick);
+        for _ in 0..per_datagram {
+            let t = self.tick_time(next_tick);
             let (counts, mut status, sat) = self.measure(t, true);
             if sat {
                 saturated += 1;
@@ -715,35 +759,37 @@ impl<S: ForceSource> NetFtBox<S> {
             }
             self.last_status = status;
             RdtRecord {
-                rdt_sequence: s.next_rdt,
-                ft_sequence: s.next_tick as u32,
+                rdt_sequence: next_rdt,
+                ft_sequence: next_tick as u32,
                 status,
                 counts,
             }
             .append_to(&mut bytes);
             n += 1;
-            s.next_rdt = s.next_rdt.wrapping_add(1);
-            s.next_tick += s.decimation;
+            next_rdt = next_rdt.wrapping_add(1);
+            next_tick += decimation;
         }
         let first_rdt = if n == 0 { 0 } else { first_rdt };
         self.injected.records_generated += u64::from(n);
         self.injected.datagrams_generated += 1;
-        let peer = s.peer;
-        let id = s.id;
-        let finished = match s.remaining.as_mut() {
-            Some(r) => {
-                let used = if s.command == RdtCommand::Buffered {
-                    1
-                } else {
-                    n
-                };
-                *r = r.saturating_sub(used);
-                *r == 0
+        let finished = match self.stream.as_mut() {
+            Some(s) => {
+                s.next_rdt = next_rdt;
+                s.next_tick = next_tick;
+                let buffered = s.command == RdtCommand::Buffered;
+                match s.remaining.as_mut() {
+                    Some(r) => {
+                        let used = if buffered { 1 } else { n };
+                        *r = r.saturating_sub(used);
+                        *r == 0
+                    }
+                    None => false,
+                }
             }
             None => false,
         };
-        if !finished {
-            self.stream = Some(s);
+        if finished {
+            self.stream = None;
         }
         self.emit(at, peer, id, first_rdt, n, bytes, saturated, forced);
     }
@@ -763,24 +809,28 @@ impl<S: ForceSource> NetFtBox<S> {
         saturated: u32,
         forced: u32,
     ) {
+        if self.faults_quiet {
+            // With every probability at zero and no jitter the draw picks nothing and the fault
+            // generator serves nothing else: the datagram goes out unchanged after the fixed delay
+            // (a quiet box is the common case, at up to 7 kHz).
+            self.order += 1;
+            self.in_flight.push(InFlight {
+                release: at + self.opts.faults.delay,
+                order: self.order,
+                peer,
+                bytes,
+                stream_id,
+                first_rdt,
+                records,
+                valid: true,
+                duplicate: false,
+                saturated,
+                forced,
+            });
+            return;
+        }
         let f = self.opts.faults.clone();
-        // With every probability at zero and no jitter the draw picks nothing and the fault
-        // generator serves nothing else: skip it (a quiet box is the common case, at up to 7 kHz).
-        let quiet = f.jitter == Duration::ZERO
-            && [
-                f.drop_probability,
-                f.truncate_probability,
-                f.odd_length_probability,
-                f.duplicate_probability,
-                f.reorder_probability,
-            ]
-            .iter()
-            .all(|p| p.max(0.0) == 0.0);
-        let draw: f64 = if quiet {
-            0.0
-        } else {
-            self.fault_rng.random::<f64>()
-        };
+        let draw: f64 = self.fault_rng.random::<f64>();
         let mut release = at + f.delay;
         if f.jitter > Duration::ZERO {
             let j = self
@@ -904,10 +954,7 @@ impl<S: ForceSource> NetFtBox<S> {
                 Some(w) if w.contains(g) => stall_end.unwrap_or(g),
                 _ => g,
             });
-        [released, gen_at, self.pending_reboot()]
-            .into_iter()
-            .flatten()
-            .min()
+        earliest(earliest(released, gen_at), self.pending_reboot())
     }
 
     /// Handles an RDT request from `peer`. Bad bytes are ignored by the box (counted) and the

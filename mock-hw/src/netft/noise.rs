@@ -98,22 +98,64 @@ fn uniform_open01(rng: &mut NoiseRng) -> f64 {
     ((rng.next_u64() >> 12) as f64 + 0.5) * (1.0 / (1u64 << 52) as f64)
 }
 
-/// One standard-normal draw from `rng`.
-pub(crate) fn standard_normal(rng: &mut NoiseRng) -> f64 {
+/// One standard-normal draw from `rng` (the box draws through [`add_noise`]).
+#[cfg(test)]
+fn standard_normal(rng: &mut NoiseRng) -> f64 {
+    draw(rng, tables())
+}
+
+/// Adds noise to a wrench: `sd_force` times a standard-normal draw to each force (Fx, Fy, Fz), then
+/// `sd_torque` times one to each torque, in that order; an axis whose deviation is not positive
+/// draws nothing. Exactly six (or fewer) [`standard_normal`] calls, with the tables fetched once.
+#[inline]
+pub(crate) fn add_noise(rng: &mut NoiseRng, wrench: &mut [f64; 6], sd_force: f64, sd_torque: f64) {
     let t = tables();
+    for (i, x) in wrench.iter_mut().enumerate() {
+        let sd = if i < 3 { sd_force } else { sd_torque };
+        if sd > 0.0 {
+            *x += sd * draw(rng, t);
+        }
+    }
+}
+
+/// One draw with the tables at hand. The common case (inside a layer's rectangle, ≈ 99 % of
+/// draws) is inlined into the caller; the wedge and the tail are in [`standard_normal_slow`].
+#[inline(always)]
+fn draw(rng: &mut NoiseRng, t: &Tables) -> f64 {
+    let bits = rng.next_u64();
+    // The low 8 bits pick the layer; the high 52 bits (disjoint from them) give u in (-1, 1).
+    let i = (bits & 0xff) as usize;
+    // `bits >> 12 < 2^52` converts exactly through i64 too (one instruction rather than the
+    // unsigned sequence).
+    let u = (((bits >> 12) as i64) as f64 + 0.5) * (2.0 / (1u64 << 52) as f64) - 1.0;
+    if let (Some(&xi), Some(&xi1)) = (t.x.get(i), t.x.get(i + 1)) {
+        let x = u * xi;
+        if x.abs() < xi1 {
+            // Inside the layer's rectangle, under the density for sure.
+            return x;
+        }
+    }
+    standard_normal_slow(rng, t, i, u)
+}
+
+/// The rest of [`standard_normal`]'s first round (layer `i`, uniform `u`: the wedge or the tail),
+/// then further rounds until one accepts.
+#[cold]
+#[inline(never)]
+fn standard_normal_slow(rng: &mut NoiseRng, t: &Tables, mut i: usize, mut u: f64) -> f64 {
     // Bounded: each round accepts with probability > 0.98; 10⁴ rejections in a row are impossible
     // in practice, and the fallback is the mean.
-    for _ in 0..10_000 {
-        let bits = rng.next_u64();
-        // The low 8 bits pick the layer; the high 52 bits (disjoint from them) give u in (-1, 1).
-        let i = (bits & 0xff) as usize;
-        let u = ((bits >> 12) as f64 + 0.5) * (2.0 / (1u64 << 52) as f64) - 1.0;
+    for round in 0..10_000 {
+        if round > 0 {
+            let bits = rng.next_u64();
+            i = (bits & 0xff) as usize;
+            u = ((bits >> 12) as f64 + 0.5) * (2.0 / (1u64 << 52) as f64) - 1.0;
+        }
         let (Some(&xi), Some(&xi1)) = (t.x.get(i), t.x.get(i + 1)) else {
             continue;
         };
         let x = u * xi;
         if x.abs() < xi1 {
-            // Inside the layer's rectangle, under the density for sure.
             return x;
         }
         if i == 0 {
@@ -141,6 +183,81 @@ pub(crate) fn standard_normal(rng: &mut NoiseRng) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The single-loop formulation the split fast/slow path replaced: every draw must match it bit
+    /// for bit (a seed reproduces a trial).
+    fn reference_standard_normal(rng: &mut NoiseRng) -> f64 {
+        let t = tables();
+        for _ in 0..10_000 {
+            let bits = rng.next_u64();
+            let i = (bits & 0xff) as usize;
+            let u = ((bits >> 12) as f64 + 0.5) * (2.0 / (1u64 << 52) as f64) - 1.0;
+            let (Some(&xi), Some(&xi1)) = (t.x.get(i), t.x.get(i + 1)) else {
+                continue;
+            };
+            let x = u * xi;
+            if x.abs() < xi1 {
+                return x;
+            }
+            if i == 0 {
+                for _ in 0..10_000 {
+                    let tx = uniform_open01(rng).ln() / R;
+                    let ty = uniform_open01(rng).ln();
+                    if -2.0 * ty >= tx * tx {
+                        return if u < 0.0 { tx - R } else { R - tx };
+                    }
+                }
+                return 0.0;
+            }
+            let (Some(&fi), Some(&fi1)) = (t.f.get(i), t.f.get(i + 1)) else {
+                continue;
+            };
+            if fi1 + (fi - fi1) * uniform01(rng) < density(x) {
+                return x;
+            }
+        }
+        0.0
+    }
+
+    #[test]
+    fn add_noise_draws_in_axis_order_and_skips_zero_deviations() {
+        let mut a = NoiseRng::seed_from_u64(3);
+        let mut b = NoiseRng::seed_from_u64(3);
+        let mut w = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+        add_noise(&mut a, &mut w, 0.5, 0.0);
+        let expected: Vec<f64> = (0..3)
+            .map(|i| f64::from(i + 1) + 0.5 * reference_standard_normal(&mut b))
+            .chain([4.0, 5.0, 6.0])
+            .collect();
+        assert_eq!(w.to_vec(), expected);
+        assert_eq!(a, b, "no draw for the torque axes");
+        let mut w = [0.0; 6];
+        add_noise(&mut a, &mut w, 0.25, 0.125);
+        for (i, x) in w.iter().enumerate() {
+            let sd = if i < 3 { 0.25 } else { 0.125 };
+            assert_eq!(
+                x.to_bits(),
+                (sd * reference_standard_normal(&mut b)).to_bits()
+            );
+        }
+    }
+
+    #[test]
+    fn draws_match_the_single_loop_reference_bit_for_bit() {
+        for seed in [0, 1, 7, 0xdead_beef] {
+            let mut fast = NoiseRng::seed_from_u64(seed);
+            let mut slow = NoiseRng::seed_from_u64(seed);
+            let mut tails_and_wedges = 0u32;
+            for n in 0..300_000 {
+                let a = standard_normal(&mut fast);
+                let b = reference_standard_normal(&mut slow);
+                assert_eq!(a.to_bits(), b.to_bits(), "seed {seed}, draw {n}");
+                tails_and_wedges += u32::from(a.abs() > R);
+            }
+            assert_eq!(fast, slow, "the generators consumed the same words");
+            assert!(tails_and_wedges > 0, "the tail was exercised");
+        }
+    }
 
     #[test]
     fn xoshiro256plusplus_matches_the_reference_sequence() {

@@ -206,8 +206,10 @@ impl Phantom {
             probe.y_mm.to_bits(),
             probe.depth_mm.to_bits(),
         ];
+        // Compared word by word: the key was just stored as three words, and a wider load of it
+        // would wait for those stores to retire.
         let contact = match self.elastic_memo {
-            Some((at, contact)) if at == key => contact,
+            Some(([x, y, d], contact)) if x == key[0] && y == key[1] && d == key[2] => contact,
             _ => {
                 let contact = self.law.evaluate(probe.x_mm, probe.y_mm, probe.depth_mm);
                 self.elastic_memo = Some((key, contact));
