@@ -536,19 +536,26 @@ impl Session {
             } => Some(until.unwrap_or(*give_up_at)),
             _ => None,
         };
-        [
-            self.controller
-                .as_ref()
-                .and_then(Controller::poll_timeout)
-                .map(duration),
-            self.monitor.poll_timeout(),
-            tare,
+        // The earliest of four optional deadlines (written out: this runs after every sample).
+        let earliest = |a: Option<Duration>, b: Option<Duration>| match (a, b) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, None) => a,
+            (None, b) => b,
+        };
+        let controller = self
+            .controller
+            .as_ref()
+            .and_then(Controller::poll_timeout)
+            .map(duration);
+        let retract = if self.safety_retract_pending {
             self.safety_retract_give_up_at
-                .filter(|_| self.safety_retract_pending),
-        ]
-        .into_iter()
-        .flatten()
-        .min()
+        } else {
+            None
+        };
+        earliest(
+            earliest(controller, self.monitor.poll_timeout()),
+            earliest(tare, retract),
+        )
     }
 
     /// The next output, if any. Drain until `None` after every call.
