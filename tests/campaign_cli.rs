@@ -196,14 +196,14 @@ fn experiment_runs_the_protocol_with_short_timings() {
 }
 
 #[test]
-fn experiment_refuses_bad_locations_and_the_real_cell() {
+fn experiment_refuses_bad_locations_and_a_missing_cell_config() {
     let dir = out_dir("experiment-bad");
     let d = dir.to_str().expect("utf-8 path");
     let output = palpate(&["experiment", "--locations", "none,7", "--out", d]);
     assert_eq!(output.status.code(), Some(2));
-    let output = palpate(&["experiment", "--config", "cell.toml", "--out", d]);
+    let output = palpate(&["experiment", "--config", "no-such-cell.toml", "--out", d]);
     assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("not supported yet"));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("no-such-cell.toml"));
 }
 
 /// A seeded AR(2) series `X_t = c − a1 X_{t−1} − a2 X_{t−2} + ε` (Box–Muller over SplitMix64).
