@@ -272,6 +272,20 @@ fn in_range(
     }
 }
 
+/// Each coordinate of a site (`name (x)`, `name (y)`, `name (z)`) within ±5000 mm.
+fn site_in_range(name: &str, site_mm: [f64; 3]) -> Result<(), CellConfigError> {
+    for (value, axis) in site_mm.into_iter().zip(["x", "y", "z"]) {
+        in_range(
+            &format!("{name} ({axis})"),
+            value,
+            -5000.0,
+            5000.0,
+            "-5000 to 5000 mm",
+        )?;
+    }
+    Ok(())
+}
+
 fn in_range_u64(name: &str, value: u64, lo: u64, hi: u64) -> Result<(), CellConfigError> {
     if (lo..=hi).contains(&value) {
         Ok(())
@@ -418,15 +432,7 @@ impl CellConfig {
             return Err(field("fanuc.baud_rate", f.baud_rate, "1200 to 4000000"));
         }
         let g = &self.geometry;
-        for (i, axis) in ["x", "y", "z"].iter().enumerate() {
-            in_range(
-                &format!("geometry.site_mm ({axis})"),
-                g.site_mm.get(i).copied().unwrap_or(f64::NAN),
-                -5000.0,
-                5000.0,
-                "-5000 to 5000 mm",
-            )?;
-        }
+        site_in_range("geometry.site_mm", g.site_mm)?;
         in_range(
             "geometry.approach_height_mm",
             g.approach_height_mm,
@@ -484,15 +490,7 @@ impl CellConfig {
                     "a location: none, nodule-3, nodule-6, nodule-9, nodule-12, nodule-15",
                 ));
             }
-            for (i, axis) in ["x", "y", "z"].iter().enumerate() {
-                in_range(
-                    &format!("experiment.sites_mm.{name} ({axis})"),
-                    site.get(i).copied().unwrap_or(f64::NAN),
-                    -5000.0,
-                    5000.0,
-                    "-5000 to 5000 mm",
-                )?;
-            }
+            site_in_range(&format!("experiment.sites_mm.{name}"), *site)?;
         }
         if g.approach_height_mm >= g.box_top_above_surface_mm {
             return Err(field(

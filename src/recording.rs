@@ -222,7 +222,8 @@ impl RawLink {
         Self::ALL.into_iter().find(|l| l.topic() == topic)
     }
 
-    fn index(self) -> usize {
+    /// Its position in [`Self::ALL`].
+    pub(crate) fn index(self) -> usize {
         match self {
             Self::FanucToRobot => 0,
             Self::FanucFromRobot => 1,

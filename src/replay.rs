@@ -211,9 +211,9 @@ impl Recorded {
             let Some(link) = RawLink::from_topic(&message.channel.topic) else {
                 continue;
             };
-            let index = RawLink::ALL.iter().position(|l| *l == link).unwrap_or(0);
-            let n = counts.get(index).copied().unwrap_or(0);
-            if let Some(c) = counts.get_mut(index) {
+            let mut n = 0;
+            if let Some(c) = counts.get_mut(link.index()) {
+                n = *c;
                 *c += 1;
             }
             let bytes = raw_bytes_of(&message.data).map_err(|m| ReplayError::Message {
@@ -505,6 +505,7 @@ pub fn replay_sent(file: &Path, recorded: &Recorded) -> Result<(ReplayReport, Se
     };
     drain(&mut fanuc, &mut netft);
     let mut last_t = cp.t0;
+    let mut wakes = 0;
     for (t, input) in &recorded.inputs {
         let now = *t;
         last_t = last_t.max(now);
@@ -534,20 +535,17 @@ pub fn replay_sent(file: &Path, recorded: &Recorded) -> Result<(ReplayReport, Se
                 pass::wake::STOP => fanuc.stop(now),
                 pass::wake::MOTION_WRITE_FAILED => pass::motion_write_failed(now, &mut fanuc),
                 other => {
-                    let index = recorded
-                        .inputs
-                        .iter()
-                        .filter(|(_, i)| matches!(i, Input::Wake(_)))
-                        .take_while(|(tt, _)| tt < t)
-                        .count();
                     return Err(ReplayError::Message {
                         path: file.to_owned(),
                         topic: RawLink::Wake.topic(),
-                        index,
+                        index: wakes,
                         message: format!("unknown wake tag {:?}", String::from_utf8_lossy(other)),
                     });
                 }
             },
+        }
+        if matches!(input, Input::Wake(_)) {
+            wakes += 1;
         }
         drain(&mut fanuc, &mut netft);
     }

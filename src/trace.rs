@@ -61,6 +61,21 @@ impl TraceSink for NullSink {
     fn record(&mut self, _t: Duration, _item: TraceItem<'_>) {}
 }
 
+/// Forwards every item to two sinks.
+pub struct Tee<'a> {
+    /// First sink.
+    pub a: &'a mut dyn TraceSink,
+    /// Second sink.
+    pub b: &'a mut dyn TraceSink,
+}
+
+impl TraceSink for Tee<'_> {
+    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
+        self.a.record(t, item);
+        self.b.record(t, item);
+    }
+}
+
 /// A serialisable, owned summary line of a trace item (for snapshots, hashes and JSON logs). Raw
 /// bytes and force samples are summarised, not copied.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -11,7 +11,7 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use cli_common::{BIN, temp_dir};
+use cli_common::{BIN, mock_command, temp_dir};
 
 /// How long a bad file may take to be refused.
 const PROMPT: Duration = Duration::from_secs(10);
@@ -31,22 +31,8 @@ struct MockRun {
 /// nothing fixed); kills it as soon as it reports ready, or after [`PROMPT`].
 fn mock_with_faults(file: &Path) -> MockRun {
     let started = Instant::now();
-    let mut child = Command::new(BIN)
-        .arg("mock")
-        .arg("--faults")
-        .arg(file)
-        .args([
-            "--fanuc",
-            "127.0.0.1:0",
-            "--fanuc-state",
-            "127.0.0.1:0",
-            "--netft",
-            "127.0.0.1:0",
-            "--netft-tcp",
-            "127.0.0.1:0",
-            "--netft-http",
-            "127.0.0.1:0",
-        ])
+    let file = file.to_str().expect("a UTF-8 temporary path");
+    let mut child = mock_command(&["--faults", file])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

@@ -1239,15 +1239,7 @@ async fn run(
         }
     };
     if !arm {
-        let probe = conn
-            .probe(&mut crate::trace::NullSink, Duration::from_secs(3))
-            .await;
-        conn.close(&mut crate::trace::NullSink).await;
-        let code = if probe.healthy() {
-            exit::OK
-        } else {
-            exit::DEVICE
-        };
+        let (probe, code) = probe_and_close(conn).await;
         if json {
             print_probe_json("run", config, Some(&probe), None, code);
         } else {
@@ -1272,6 +1264,21 @@ async fn run(
     finish("run", json, None, None, "real", &trials, Some(&out), code)
 }
 
+/// Watches both devices for 3 s without moving anything, closes the connection, and gives the
+/// report with its exit code (device fault unless both answered and the robot allows motion).
+async fn probe_and_close(mut conn: Connection) -> (ProbeReport, i32) {
+    let probe = conn
+        .probe(&mut crate::trace::NullSink, Duration::from_secs(3))
+        .await;
+    conn.close(&mut crate::trace::NullSink).await;
+    let code = if probe.healthy() {
+        exit::OK
+    } else {
+        exit::DEVICE
+    };
+    (probe, code)
+}
+
 async fn check(config: &Path, json: bool) -> i32 {
     let cell = match load_config(config) {
         Ok(c) => c,
@@ -1280,7 +1287,7 @@ async fn check(config: &Path, json: bool) -> i32 {
     if !json {
         println!("config {}: valid", config.display());
     }
-    let mut conn = match Connection::connect(&cell).await {
+    let conn = match Connection::connect(&cell).await {
         Ok(c) => c,
         Err(e) => {
             if json {
@@ -1292,15 +1299,7 @@ async fn check(config: &Path, json: bool) -> i32 {
             return exit::DEVICE;
         }
     };
-    let probe = conn
-        .probe(&mut crate::trace::NullSink, Duration::from_secs(3))
-        .await;
-    conn.close(&mut crate::trace::NullSink).await;
-    let code = if probe.healthy() {
-        exit::OK
-    } else {
-        exit::DEVICE
-    };
+    let (probe, code) = probe_and_close(conn).await;
     if json {
         print_probe_json("check", config, Some(&probe), None, code);
     } else {

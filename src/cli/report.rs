@@ -11,20 +11,7 @@ use crate::figures::{Trace, traces_svg};
 use crate::session::{SessionEvent, SessionOutcome};
 use crate::trace::{TraceItem, TraceSink};
 
-/// Forwards every item to two sinks.
-pub struct Tee<'a> {
-    /// First sink.
-    pub a: &'a mut dyn TraceSink,
-    /// Second sink.
-    pub b: &'a mut dyn TraceSink,
-}
-
-impl TraceSink for Tee<'_> {
-    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
-        self.a.record(t, item);
-        self.b.record(t, item);
-    }
-}
+pub use crate::trace::Tee;
 
 /// Collects the series the figures need (force downsampled to 50 Hz).
 #[derive(Debug, Default)]

@@ -9,7 +9,6 @@
 
 use std::path::PathBuf;
 use std::sync::Mutex;
-use std::time::Duration;
 
 use mock_hw::phantom::Preset;
 
@@ -18,20 +17,7 @@ use super::{ExperimentError, TrialResult, TrialRunner, TrialSpec};
 use crate::cellconfig::CellConfig;
 use crate::recording::{Recorder, RecorderOptions};
 use crate::runner::{Connection, NoProgress};
-use crate::trace::{TraceItem, TraceSink};
-
-/// Both sinks, in turn.
-struct Both<'a> {
-    recorder: &'a mut Recorder,
-    collect: &'a mut Collect,
-}
-
-impl TraceSink for Both<'_> {
-    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
-        self.recorder.record(t, item);
-        self.collect.record(t, item);
-    }
-}
+use crate::trace::Tee;
 
 /// See the module docs.
 pub struct CellTrialRunner {
@@ -175,9 +161,9 @@ impl TrialRunner for CellTrialRunner {
                 .run_trial(
                     &cell.session,
                     mode,
-                    &mut Both {
-                        recorder: &mut recorder,
-                        collect: &mut collect,
+                    &mut Tee {
+                        a: &mut recorder,
+                        b: &mut collect,
                     },
                     &mut NoProgress,
                 )

@@ -25,6 +25,24 @@ impl Drop for Mock {
     }
 }
 
+/// `palpate mock EXTRA…` on 127.0.0.1 port 0 for every endpoint (nothing fixed is bound).
+pub(crate) fn mock_command(extra: &[&str]) -> Command {
+    let mut command = Command::new(BIN);
+    command.arg("mock").args(extra).args([
+        "--fanuc",
+        "127.0.0.1:0",
+        "--fanuc-state",
+        "127.0.0.1:0",
+        "--netft",
+        "127.0.0.1:0",
+        "--netft-tcp",
+        "127.0.0.1:0",
+        "--netft-http",
+        "127.0.0.1:0",
+    ]);
+    command
+}
+
 /// Starts `palpate mock` on 127.0.0.1 port 0 everywhere and waits (at most 30 s) for its
 /// endpoint lines.
 pub(crate) fn spawn_mock() -> Mock {
@@ -33,21 +51,7 @@ pub(crate) fn spawn_mock() -> Mock {
 
 /// As [`spawn_mock`], with extra arguments (e.g. `--faults FILE`).
 pub(crate) fn spawn_mock_with(extra: &[&str]) -> Mock {
-    let mut child = Command::new(BIN)
-        .arg("mock")
-        .args(extra)
-        .args([
-            "--fanuc",
-            "127.0.0.1:0",
-            "--fanuc-state",
-            "127.0.0.1:0",
-            "--netft",
-            "127.0.0.1:0",
-            "--netft-tcp",
-            "127.0.0.1:0",
-            "--netft-http",
-            "127.0.0.1:0",
-        ])
+    let mut child = mock_command(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
