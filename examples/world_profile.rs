@@ -27,10 +27,22 @@ fn main() {
     let t0 = std::time::Instant::now();
     let mut sim = 0.0;
     for seed in 0..n {
-        let config = WorldConfig {
+        let mut config = WorldConfig {
             seed: u64::from(seed),
             ..WorldConfig::default()
         };
+        if let Some(v) = std::env::var("LINK_DELAY_MS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+        {
+            config.link_delay_ms = v;
+        }
+        if let Some(v) = std::env::var("NOISE_N").ok().and_then(|v| v.parse().ok()) {
+            config.sensor_noise_n = v;
+        }
+        if let Some(v) = std::env::var("RECORDS").ok().and_then(|v| v.parse().ok()) {
+            config.sensor_records_per_datagram = v;
+        }
         let mut w = World::new(config, Mode::Autonomous { threshold_kpa }).unwrap();
         let r = w.run(&mut NullSink);
         if !quiet {

@@ -9,7 +9,7 @@ use adapters::fanuc::link::{
     Event as FanucEvent, Fault as FanucFault, Link as FanucLink, MoveError,
 };
 use adapters::fanuc::wire::{Pose, Termination};
-use adapters::netft::link::{Fault as NetftFault, LinkEvent as NetftEvent, Order, Sample};
+use adapters::netft::link::{Fault as NetftFault, LinkEvent as NetftEvent, Order};
 use serde::Serialize;
 
 use crate::frames::{Wpr, Wrench};
@@ -112,6 +112,12 @@ impl FanucBridge {
     /// [`FanucBridge::pump`]; at most a bounded number are kept.
     pub fn poll_note(&mut self) -> Option<GlueNote> {
         self.notes.pop_front()
+    }
+
+    /// Whether [`FanucBridge::poll_note`] has something.
+    #[inline]
+    pub fn has_notes(&self) -> bool {
+        !self.notes.is_empty()
     }
 
     fn armed_note(&mut self) {
@@ -294,13 +300,13 @@ impl FanucBridge {
     }
 }
 
-/// Forwards one Net F/T link event to the session. Returns the sample (for the recording) and any
-/// note.
+/// Forwards one Net F/T link event to the session. Returns the normal force when the event was an
+/// in-order sample the session took (the event itself is the sample to record), and any note.
 pub fn netft_event(
     now: Duration,
     session: &mut Session,
-    event: NetftEvent,
-) -> (Option<(Sample, f64)>, Option<GlueNote>) {
+    event: &NetftEvent,
+) -> (Option<f64>, Option<GlueNote>) {
     match event {
         NetftEvent::Sample(sample) => {
             if sample.order != Order::InOrder {
@@ -312,8 +318,10 @@ pub fn netft_event(
                 force_n: [w[0], w[1], w[2]],
                 torque_nm: [w[3], w[4], w[5]],
             };
-            let normal_force_n = session.on_force(now, sample.received_at, wrench);
-            (Some((sample, normal_force_n)), None)
+            (
+                Some(session.on_force(now, sample.received_at, wrench)),
+                None,
+            )
         }
         NetftEvent::Fault(fault) => match fault {
             NetftFault::Saturation { .. }

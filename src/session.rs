@@ -563,6 +563,13 @@ impl Session {
         self.outputs.pop_front()
     }
 
+    /// Whether [`Session::poll`] has something (a cheap check for loops that poll after every
+    /// input).
+    #[inline]
+    pub fn has_output(&self) -> bool {
+        !self.outputs.is_empty()
+    }
+
     fn feed(&mut self, now: Duration, input: Input) {
         let Some(c) = self.controller.as_mut() else {
             return;

@@ -1,5 +1,6 @@
 //! The palpation state machine.
 
+use core::time::Duration;
 use std::collections::VecDeque;
 
 use crate::ar::ArModel;
@@ -104,6 +105,8 @@ pub struct Controller {
     loop_start: Timestamp,
     threshold_reached_at: Option<Timestamp>,
     stats: Stats,
+    /// `cfg.limits.sensor_stale_ms` as a duration (every sample needs it).
+    sensor_stale: Duration,
 }
 
 impl Controller {
@@ -145,11 +148,12 @@ impl Controller {
                 histogram: vec![0; STEP_HISTOGRAM_BUCKETS],
                 ..Stats::default()
             },
+            sensor_stale: ms_to_duration(config.limits.sensor_stale_ms),
             cfg: config,
         };
         c.timers.set(
             Timer::MaxDuration,
-            now.saturating_add(core::time::Duration::from_nanos(secs_to_nanos(
+            now.saturating_add(Duration::from_nanos(secs_to_nanos(
                 c.cfg.limits.max_trial_s,
             ))),
         );
@@ -169,13 +173,13 @@ impl Controller {
     /// Feed one input at `now`. Expired deadlines are handled first (so an early or repeated call is harmless).
     /// `now` earlier than a previous call is treated as the previous `now`.
     pub fn handle(&mut self, now: Timestamp, input: Input) {
-        if self.state == State::Finished {
+        if matches!(self.state, State::Finished) {
             return;
         }
         let now = now.max(self.now);
         self.now = now;
         self.fire_timers(now);
-        if self.state == State::Finished {
+        if matches!(self.state, State::Finished) {
             return;
         }
         match input {
@@ -247,7 +251,7 @@ impl Controller {
 
     /// Whether `Finished` has been emitted.
     pub fn is_finished(&self) -> bool {
-        self.state == State::Finished
+        matches!(self.state, State::Finished)
     }
 
     /// Sequence number of the command in flight.
@@ -295,7 +299,7 @@ impl Controller {
             self.end(now, EndReason::ForceLimit { force_n: fz_n });
             return;
         }
-        let stale = ms_to_duration(self.cfg.limits.sensor_stale_ms);
+        let stale = self.sensor_stale;
         let older_than_newest = self.last_force.is_some_and(|(t, _)| sample_time < t);
         if sample_time > now
             || older_than_newest
@@ -364,7 +368,7 @@ impl Controller {
             };
             self.timers.stop(timer);
             self.on_timer(now, timer, at);
-            if self.state == State::Finished {
+            if matches!(self.state, State::Finished) {
                 return;
             }
             self.advance(now);
@@ -739,9 +743,8 @@ impl Controller {
             && e >= threshold_kpa
         {
             self.threshold_reached_at = Some(at);
-            let window = core::time::Duration::from_nanos(secs_to_nanos(
-                self.cfg.autonomous.post_threshold_window_s,
-            ));
+            let window =
+                Duration::from_nanos(secs_to_nanos(self.cfg.autonomous.post_threshold_window_s));
             self.timers.set(Timer::Window, at.saturating_add(window));
             self.event(Event::ThresholdReached {
                 t: at,

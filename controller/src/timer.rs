@@ -41,23 +41,41 @@ impl Timer {
     }
 }
 
-/// `[Option<Timestamp>; N]` indexed by [`Timer`].
+/// `[Option<Timestamp>; N]` indexed by [`Timer`], with the earliest deadline kept up to date (the
+/// controller asks for it after every input, and a force sample re-arms a timer every millisecond).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub(crate) struct TimerTable {
     slots: [Option<Timestamp>; Timer::ALL.len()],
+    earliest: Option<Timestamp>,
 }
 
 impl TimerTable {
+    fn recompute(&mut self) {
+        self.earliest = self.slots.iter().flatten().min().copied();
+    }
+
     pub(crate) fn set(&mut self, timer: Timer, at: Timestamp) {
-        if let Some(slot) = self.slots.get_mut(timer.index()) {
-            *slot = Some(at);
+        let Some(slot) = self.slots.get_mut(timer.index()) else {
+            return;
+        };
+        let old = slot.replace(at);
+        match (self.earliest, old) {
+            // The old deadline may have been the earliest: look again.
+            (Some(e), Some(o)) if o == e && at > e => self.recompute(),
+            (Some(e), _) if e <= at => {}
+            _ => self.earliest = Some(at),
         }
+        debug_assert_eq!(self.earliest, self.slots.iter().flatten().min().copied());
     }
 
     pub(crate) fn stop(&mut self, timer: Timer) {
-        if let Some(slot) = self.slots.get_mut(timer.index()) {
-            *slot = None;
+        if let Some(slot) = self.slots.get_mut(timer.index())
+            && let Some(old) = slot.take()
+            && Some(old) == self.earliest
+        {
+            self.recompute();
         }
+        debug_assert_eq!(self.earliest, self.slots.iter().flatten().min().copied());
     }
 
     pub(crate) fn get(&self, timer: Timer) -> Option<Timestamp> {
@@ -66,15 +84,20 @@ impl TimerTable {
 
     pub(crate) fn clear(&mut self) {
         self.slots = [None; Timer::ALL.len()];
+        self.earliest = None;
     }
 
     /// The earliest deadline.
+    #[inline]
     pub(crate) fn next_deadline(&self) -> Option<Timestamp> {
-        self.slots.iter().flatten().min().copied()
+        self.earliest
     }
 
     /// The earliest timer expired at `now` (ties broken by [`Timer`] order), with its deadline.
     pub(crate) fn next_expired(&self, now: Timestamp) -> Option<(Timer, Timestamp)> {
+        if self.earliest.is_none_or(|e| e > now) {
+            return None;
+        }
         Timer::ALL
             .iter()
             .filter_map(|&t| self.get(t).filter(|&at| at <= now).map(|at| (t, at)))
@@ -105,6 +128,41 @@ mod tests {
             Some((Timer::Iteration, Timestamp::from_ms(10)))
         );
         t.clear();
+        assert_eq!(t.next_deadline(), None);
+    }
+
+    #[test]
+    fn the_earliest_follows_every_set_and_stop() {
+        // Re-arming the earliest timer later, stopping it, and setting an earlier one: the cached
+        // earliest always equals the minimum over the slots (checked against a scan).
+        let mut t = TimerTable::default();
+        let scan = |t: &TimerTable| Timer::ALL.iter().filter_map(|&k| t.get(k)).min();
+        let ops: [(Timer, Option<u64>); 9] = [
+            (Timer::SensorStale, Some(5)),
+            (Timer::Iteration, Some(7)),
+            (Timer::SensorStale, Some(9)),
+            (Timer::MaxDuration, Some(3)),
+            (Timer::MaxDuration, None),
+            (Timer::Iteration, Some(7)),
+            (Timer::Iteration, None),
+            (Timer::SensorStale, Some(2)),
+            (Timer::SensorStale, None),
+        ];
+        let want = [5, 5, 7, 3, 7, 7, 9, 2];
+        for (i, (timer, at)) in ops.into_iter().enumerate() {
+            match at {
+                Some(ms) => t.set(timer, Timestamp::from_ms(ms)),
+                None => t.stop(timer),
+            }
+            assert_eq!(t.next_deadline(), scan(&t), "after op {i}");
+            if let Some(&ms) = want.get(i) {
+                assert_eq!(
+                    t.next_deadline(),
+                    Some(Timestamp::from_ms(ms)),
+                    "after op {i}"
+                );
+            }
+        }
         assert_eq!(t.next_deadline(), None);
     }
 }

@@ -11,7 +11,7 @@
 use std::time::Duration;
 
 use adapters::fanuc::link::{Fault as FanucFault, Link as FanucLink, Port};
-use adapters::netft::link::Link as NetftLink;
+use adapters::netft::link::{Link as NetftLink, LinkEvent as NetftEvent};
 use controller::{Event, Mode};
 
 use crate::glue::{FanucBridge, GlueNote, netft_event};
@@ -120,14 +120,14 @@ pub(crate) fn service_pass(
 ) -> PassReport {
     let mut report = PassReport::default();
     link_timers(now, fanuc, netft);
-    while let Some(event) = netft.poll_event() {
-        let (sample, note) = netft_event(now, &mut trial.session, event);
-        if let Some((sample, normal_force_n)) = sample {
+    netft.drain_events(|event| {
+        let (normal_force_n, note) = netft_event(now, &mut trial.session, event);
+        if let (Some(normal_force_n), NetftEvent::Sample(sample)) = (normal_force_n, event) {
             trial.samples += 1;
             sink.record(
                 now,
                 TraceItem::Force {
-                    sample: &sample,
+                    sample,
                     normal_force_n,
                 },
             );
@@ -142,7 +142,7 @@ pub(crate) fn service_pass(
             }
             sink.record(now, TraceItem::Note(&note));
         }
-    }
+    });
     for _ in 0..SERVICE_ROUNDS_MAX {
         trial.bridge.pump(now, fanuc, &mut trial.session);
         while let Some(note) = trial.bridge.poll_note() {

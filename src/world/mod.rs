@@ -19,7 +19,9 @@ use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 use std::time::Duration;
 
 use adapters::fanuc::link::{Link as FanucLink, LinkConfig as FanucLinkConfig, Port};
-use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
+use adapters::netft::link::{
+    Link as NetftLink, LinkConfig as NetftLinkConfig, LinkEvent as NetftEvent,
+};
 use controller::Mode;
 use mock_hw::netft::{FaultOptions as NetftFaults, NetFtBox, NetFtOptions};
 use mock_hw::phantom::{Phantom, PhantomConfig, PhantomConfigError, Preset};
@@ -916,7 +918,14 @@ impl World {
         }
     }
 
+    #[inline]
     fn drain_bridge(&mut self, sink: &mut Hashing<'_>) {
+        if self.bridge.has_notes() {
+            self.drain_bridge_notes(sink);
+        }
+    }
+
+    fn drain_bridge_notes(&mut self, sink: &mut Hashing<'_>) {
         while let Some(note) = self.bridge.poll_note() {
             match note {
                 crate::glue::GlueNote::RobotState {
@@ -939,24 +948,39 @@ impl World {
     }
 
     fn drain_netft(&mut self, sink: &mut Hashing<'_>) {
-        while let Some(event) = self.netft.poll_event() {
-            let (sample, note) = netft_event(self.now, &mut self.session, event);
-            if let Some((sample, normal_force_n)) = sample {
+        let now = self.now;
+        let session = &mut self.session;
+        self.netft.drain_events(|event| {
+            let (normal_force_n, note) = netft_event(now, session, event);
+            if let (Some(normal_force_n), NetftEvent::Sample(sample)) = (normal_force_n, event) {
                 sink.record(
-                    self.now,
+                    now,
                     TraceItem::Force {
-                        sample: &sample,
+                        sample,
                         normal_force_n,
                     },
                 );
             }
             if let Some(note) = note {
-                sink.record(self.now, TraceItem::Note(&note));
+                sink.record(now, TraceItem::Note(&note));
             }
-        }
+        });
     }
 
+    /// Drains the session's outputs, then the bridge's notes (most steps have neither).
+    #[inline]
     fn drain_session(&mut self, sink: &mut Hashing<'_>, outcome: &mut Option<SessionOutcome>) {
+        if self.session.has_output() {
+            self.drain_session_outputs(sink, outcome);
+        }
+        self.drain_bridge(sink);
+    }
+
+    fn drain_session_outputs(
+        &mut self,
+        sink: &mut Hashing<'_>,
+        outcome: &mut Option<SessionOutcome>,
+    ) {
         let now = self.now;
         while let Some(output) = self.session.poll() {
             match output {
@@ -973,7 +997,6 @@ impl World {
                 }
             }
         }
-        self.drain_bridge(sink);
     }
 }
 

@@ -566,6 +566,17 @@ impl Link {
         self.events.pop_front()
     }
 
+    /// Hands every queued event to `f` by reference, oldest first, then drops them: the same
+    /// events in the same order as [`Link::poll_event`] until `None`, without moving each one out
+    /// of the queue (a 1 kHz stream of samples is the common case).
+    #[inline]
+    pub fn drain_events(&mut self, mut f: impl FnMut(&LinkEvent)) {
+        for event in &self.events {
+            f(event);
+        }
+        self.events.clear();
+    }
+
     /// The earliest time at which [`Link::handle_timeout`] has work to do.
     #[must_use]
     #[inline]

@@ -794,24 +794,16 @@ pub fn counts_from_si(
 
 /// `v.round() as i32` (half away from zero, saturating, NaN → 0), without the call to `round`
 /// that the baseline x86-64 target makes for it (it has no rounding instruction).
+///
+/// Adding the largest double below ½ with `v`'s sign and truncating rounds half away from zero for
+/// every double: below ½ in magnitude the sum stays below 1; at a tie it rounds up to the next
+/// integer; from 2^52 on, where every double is an integer, the addend is less than half an ulp
+/// and the sum rounds back to `v`. `as` then truncates, saturates and maps NaN to 0.
 #[inline]
 fn round_to_i32(v: f64) -> i32 {
-    /// 1.5 · 2^52: `(v + M) − M` rounds `v` to an integer, ties to even, exactly for |v| < 2^51.
-    const M: f64 = 6_755_399_441_055_744.0;
-    /// 2^51.
-    const EXACT_BELOW: f64 = 2_251_799_813_685_248.0;
-    if v.abs() < EXACT_BELOW {
-        let even = (v + M) - M;
-        // `v − even` is exact; it is ±0.5 only at a tie, where half away from zero differs from
-        // half to even when `even` went toward zero.
-        let off = v - even;
-        let r = even + f64::from(u8::from(off == 0.5 && v > 0.0))
-            - f64::from(u8::from(off == -0.5 && v < 0.0));
-        r as i32
-    } else {
-        // Integral already (or infinite or NaN): `as` saturates and maps NaN to 0.
-        v as i32
-    }
+    /// ½ − 2^−54, the largest double below ½.
+    const JUST_BELOW_HALF: f64 = 0.499_999_999_999_999_94;
+    (v + JUST_BELOW_HALF.copysign(v)) as i32
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -345,7 +345,7 @@ pub struct NetFtBox<S> {
     last_status: Status,
     /// Datagram buffers handed back with [`NetFtBox::recycle`].
     spare: Vec<Vec<u8>>,
-    /// The last tick asked of `tick_time` and its time since power-up.
+    /// The last tick asked of `tick_time` and its model time (cleared by a reboot).
     tick_memo: Cell<Option<(u64, Duration)>>,
     /// The fault knobs draw nothing and change no datagram ([`faults_quiet`]), kept up to date by
     /// [`NetFtBox::new`] and [`NetFtBox::set_faults`].
@@ -532,11 +532,11 @@ impl<S: ForceSource> NetFtBox<S> {
     /// Model time of tick `k`.
     fn tick_time(&self, k: u64) -> Duration {
         // The same tick is asked for several times per datagram (the deadline, the generation
-        // loop): remember the last answer (relative to power-up, which a reboot moves).
-        if let Some((memo_k, since_power_on)) = self.tick_memo.get()
+        // loop): remember the last answer (a reboot, which moves power-up, forgets it).
+        if let Some((memo_k, at)) = self.tick_memo.get()
             && memo_k == k
         {
-            return self.power_on + since_power_on;
+            return at;
         }
         let hz = self.internal_hz();
         let since_power_on = match k.checked_mul(1_000_000_000) {
@@ -546,8 +546,9 @@ impl<S: ForceSource> NetFtBox<S> {
                 Duration::from_nanos(u64::try_from(ns).unwrap_or(u64::MAX))
             }
         };
-        self.tick_memo.set(Some((k, since_power_on)));
-        self.power_on + since_power_on
+        let at = self.power_on + since_power_on;
+        self.tick_memo.set(Some((k, at)));
+        at
     }
 
     /// The ft_sequence the box would report at `now`.
@@ -677,6 +678,7 @@ impl<S: ForceSource> NetFtBox<S> {
 
     fn reboot(&mut self, at: Duration) {
         self.power_on = at;
+        self.tick_memo.set(None);
         self.stream = None;
         self.latched = false;
         self.settings.bias_counts = [0; 6];
