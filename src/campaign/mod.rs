@@ -27,8 +27,12 @@ use mock_hw::robot::AlarmMidMove;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+mod fuzz_case;
+
+pub use fuzz_case::{FuzzCase, FuzzNet};
+
 use crate::session::RobotRequest;
-use crate::trace::{TraceItem, TraceSink};
+use crate::trace::{Tee, TraceItem, TraceSink};
 use crate::world::netem::StallWindow;
 use crate::world::{World, WorldConfig, WorldError, WorldReport};
 
@@ -866,21 +870,35 @@ pub fn command_violations(
     (violations, max_target_depth_mm)
 }
 
-/// Runs one scenario and classifies it.
-pub fn run_scenario(
-    scenario: &Scenario,
-    baseline: &Baseline,
-) -> Result<ScenarioResult, CampaignError> {
-    let (config, mode, fault) = scenario_config(scenario, baseline);
-    let floor = config.geometry.floor_z_mm();
-    let max_trial_s = config.session.controller.limits.max_trial_s;
-    let mut world = World::new(config, mode).map_err(|error| CampaignError::World {
-        index: scenario.index,
-        class: scenario.class,
-        error,
-    })?;
+/// What [`check_trial`] found.
+#[derive(Debug)]
+pub struct TrialCheck {
+    /// The world's report.
+    pub report: WorldReport,
+    /// Every property the trial broke, in words; empty when it kept them all.
+    pub violations: Vec<String>,
+    /// Moves the session commanded.
+    pub moves: u32,
+    /// The floor the trial ran with.
+    pub floor_z_mm: f64,
+    /// Where contact was found, if it was.
+    pub contact_z_mm: Option<f64>,
+    /// The deepest move target below contact.
+    pub max_target_depth_mm: Option<f64>,
+}
+
+/// Runs `world` to its end, reporting every item to `sink` too, and checks the campaign's
+/// properties (module docs): the trial finished within its bound, the robot never went below the
+/// floor, and [`command_violations`] found nothing. The campaign, the `world` fuzz target and its
+/// regression tests all judge a trial here.
+pub fn check_trial(mut world: World, sink: &mut dyn TraceSink) -> TrialCheck {
+    let floor = world.config().geometry.floor_z_mm();
+    let max_trial_s = world.config().session.controller.limits.max_trial_s;
     let mut moves = Moves::default();
-    let report = world.run(&mut moves);
+    let report = world.run(&mut Tee {
+        a: &mut moves,
+        b: sink,
+    });
 
     let mut violations = Vec::new();
     let outcome = report.outcome.as_ref();
@@ -903,10 +921,40 @@ pub fn run_scenario(
             report.robot_min_z_mm
         ));
     }
-    let contact_z = outcome.and_then(|o| o.outcome.summary.contact_z_mm);
+    let contact_z_mm = outcome.and_then(|o| o.outcome.summary.contact_z_mm);
     let (command_violations, max_target_depth_mm) =
-        command_violations(&moves.moves, floor, contact_z);
+        command_violations(&moves.moves, floor, contact_z_mm);
     violations.extend(command_violations);
+    TrialCheck {
+        report,
+        violations,
+        moves: u32::try_from(moves.moves.len()).unwrap_or(u32::MAX),
+        floor_z_mm: floor,
+        contact_z_mm,
+        max_target_depth_mm,
+    }
+}
+
+/// Runs one scenario and classifies it.
+pub fn run_scenario(
+    scenario: &Scenario,
+    baseline: &Baseline,
+) -> Result<ScenarioResult, CampaignError> {
+    let (config, mode, fault) = scenario_config(scenario, baseline);
+    let world = World::new(config, mode).map_err(|error| CampaignError::World {
+        index: scenario.index,
+        class: scenario.class,
+        error,
+    })?;
+    let TrialCheck {
+        report,
+        violations,
+        moves,
+        floor_z_mm,
+        contact_z_mm,
+        max_target_depth_mm,
+    } = check_trial(world, &mut crate::trace::NullSink);
+    let outcome = report.outcome.as_ref();
 
     let (kind, reason, detail) = match outcome {
         None => (
@@ -954,10 +1002,10 @@ pub fn run_scenario(
         fault,
         injected: injected(&report),
         sim_s: report.sim_s,
-        moves: u32::try_from(moves.moves.len()).unwrap_or(u32::MAX),
+        moves,
         robot_min_z_mm: report.robot_min_z_mm,
-        floor_z_mm: floor,
-        contact_z_mm: contact_z,
+        floor_z_mm,
+        contact_z_mm,
         max_target_depth_mm,
         trace_hash: format!("{:016x}", report.trace_hash),
     })
