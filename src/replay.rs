@@ -578,3 +578,59 @@ pub fn replay_file(path: &Path) -> Result<ReplayReport, ReplayError> {
     let recorded = Recorded::read(path)?;
     replay(path, &recorded)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The checkpoint CBOR of the committed fixture, as recorded.
+    fn fixture_checkpoint_cbor() -> Vec<u8> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/replay/static.mcap");
+        let bytes = std::fs::read(&path).expect("the fixture is committed");
+        let stream = crate::mcapread::messages(&bytes).expect("the fixture is MCAP");
+        let message = stream
+            .into_iter()
+            .find(|m| m.channel.topic == RawLink::Checkpoint.topic())
+            .expect("the fixture has a checkpoint");
+        raw_bytes_of(&message.data).expect("a raw-bytes record")
+    }
+
+    #[test]
+    fn the_fixture_checkpoint_round_trips_byte_for_byte() {
+        // A change to what a checkpoint holds (a field of the session config or of either link's
+        // state added, removed, renamed or retyped) may still decode — serde fills defaults and
+        // skips unknown fields — and then replay from a state the trial never had. Re-encoding
+        // the committed checkpoint must give back its bytes: when this fails, bump
+        // `CHECKPOINT_FORMAT` and re-record the fixture (tests/fixtures/replay/regenerate.sh).
+        let recorded = fixture_checkpoint_cbor();
+        let checkpoint = Checkpoint::decode(&recorded).expect("the checkpoint decodes");
+        assert_eq!(checkpoint.format, CHECKPOINT_FORMAT);
+        let again = checkpoint.encode().expect("the checkpoint encodes");
+        assert!(
+            again == recorded,
+            "the checkpoint layout changed without a bump of CHECKPOINT_FORMAT ({CHECKPOINT_FORMAT}): \
+             {} bytes recorded, {} re-encoded; bump it and re-record \
+             tests/fixtures/replay/static.mcap with tests/fixtures/replay/regenerate.sh",
+            recorded.len(),
+            again.len()
+        );
+    }
+
+    #[test]
+    fn a_changed_layout_is_caught() {
+        // The check above can fail: a checkpoint whose CBOR carries one field more decodes (the
+        // unknown field is skipped) but does not re-encode to the same bytes.
+        let recorded = fixture_checkpoint_cbor();
+        let mut value: ciborium::Value = ciborium::from_reader(recorded.as_slice()).expect("CBOR");
+        if let ciborium::Value::Map(fields) = &mut value {
+            fields.push((
+                ciborium::Value::Text("field_of_a_later_build".into()),
+                ciborium::Value::Integer(7.into()),
+            ));
+        }
+        let mut grown = Vec::new();
+        ciborium::into_writer(&value, &mut grown).expect("CBOR");
+        let checkpoint = Checkpoint::decode(&grown).expect("an unknown field is skipped");
+        assert_ne!(checkpoint.encode().expect("encodes"), grown);
+    }
+}
