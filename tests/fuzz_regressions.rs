@@ -3,23 +3,19 @@
 //! one mapping the target uses too (`palpate::campaign::FuzzCase`) and judged by the same checks
 //! (`palpate::campaign::check_trial`), so each test is exactly the input the fuzzer found.
 
-mod common;
-
-use common::Commands;
 use palpate::campaign::{FuzzCase as Case, FuzzNet as Net, check_trial};
+use palpate::trace::{NullSink, TraceItem, TraceSink};
 use palpate::world::World;
 use std::time::Duration;
 
 /// With `FUZZ_DEBUG` set, prints every trace item but force samples and raw bytes (to stderr).
-struct Debug<'a>(&'a mut Commands);
-impl palpate::trace::TraceSink for Debug<'_> {
-    fn record(&mut self, t: Duration, item: palpate::trace::TraceItem<'_>) {
-        use palpate::trace::TraceItem as T;
+struct Debug;
+impl TraceSink for Debug {
+    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
         match &item {
-            T::Force { .. } | T::Raw { .. } => {}
+            TraceItem::Force { .. } | TraceItem::Raw { .. } => {}
             other => eprintln!("{:.4} {other:?}", t.as_secs_f64()),
         }
-        self.0.record(t, item);
     }
 }
 
@@ -27,11 +23,10 @@ impl palpate::trace::TraceSink for Debug<'_> {
 /// same properties ([`check_trial`]).
 fn check(c: &Case) {
     let world = World::new(c.world_config(), c.mode()).expect("mapped fault options are valid");
-    let mut commands = Commands::default();
     let check = if std::env::var_os("FUZZ_DEBUG").is_some() {
-        check_trial(world, &mut Debug(&mut commands))
+        check_trial(world, &mut Debug)
     } else {
-        check_trial(world, &mut commands)
+        check_trial(world, &mut NullSink)
     };
     assert!(
         check.violations.is_empty(),
