@@ -448,6 +448,13 @@ impl CellConfig {
             "0.5 to 50 mm",
         )?;
         in_range(
+            "geometry.floor_margin_mm",
+            g.floor_margin_mm,
+            0.0,
+            5.0,
+            "0 to 5 mm",
+        )?;
+        in_range(
             "geometry.box_half_width_mm",
             g.box_half_width_mm,
             1.0,

@@ -21,6 +21,11 @@ pub struct CellGeometry {
     /// Absolute floor below the nominal surface, millimetres (deeper than the 6 mm depth limit by
     /// the uncertainty of the surface's height).
     pub floor_below_surface_mm: f64,
+    /// How far above the floor every commanded target must stay, millimetres. A robot ends a move
+    /// within its repeatability of the target (±0.08 mm for the M-6iB, as the robot emulator
+    /// models it), so a target exactly at the floor could leave the tool below it; with this
+    /// margin no layer commands a target the tool could end up below the floor from.
+    pub floor_margin_mm: f64,
     /// Half-width of the Cartesian box around the site in x and y, millimetres.
     pub box_half_width_mm: f64,
     /// Top of the Cartesian box above the nominal surface, millimetres.
@@ -41,6 +46,7 @@ impl Default for CellGeometry {
             site_mm: [400.0, 0.0, 40.0],
             approach_height_mm: 10.0,
             floor_below_surface_mm: 8.0,
+            floor_margin_mm: 0.1,
             box_half_width_mm: 100.0,
             box_top_above_surface_mm: 110.0,
             retract_above_surface_mm: 20.0,
@@ -51,9 +57,16 @@ impl Default for CellGeometry {
 }
 
 impl CellGeometry {
-    /// The absolute floor, user-frame z.
+    /// The absolute floor, user-frame z: the tool is never below it.
     pub fn floor_z_mm(&self) -> f64 {
         self.site_mm[2] - self.floor_below_surface_mm
+    }
+
+    /// The lowest target any layer commands or accepts: the floor plus
+    /// [`CellGeometry::floor_margin_mm`] (the controller's, the safety monitor's, the adapter's and
+    /// the robot's floor).
+    pub fn command_floor_z_mm(&self) -> f64 {
+        self.floor_z_mm() + self.floor_margin_mm
     }
 
     /// The start pose.
@@ -78,11 +91,11 @@ impl CellGeometry {
     /// Writes the geometry into the controller's and the safety monitor's configuration.
     pub fn apply_to_session(&self, session: &mut SessionConfig) {
         session.controller.geometry.start_mm = self.start_mm();
-        session.controller.geometry.z_floor_mm = self.floor_z_mm();
+        session.controller.geometry.z_floor_mm = self.command_floor_z_mm();
         let (lo, hi) = self.box_mm();
         session.safety.box_min_mm = lo;
         session.safety.box_max_mm = hi;
-        session.safety.z_floor_mm = self.floor_z_mm();
+        session.safety.z_floor_mm = self.command_floor_z_mm();
         session.safety.step_mm_max = self.step_max_mm;
         session.safety.retract_z_mm = self.site_mm[2] + self.retract_above_surface_mm;
     }
@@ -97,7 +110,7 @@ impl CellGeometry {
             y_max_mm: hi[1],
             z_min_box_mm: lo[2],
             z_max_mm: hi[2],
-            z_floor_mm: self.floor_z_mm(),
+            z_floor_mm: self.command_floor_z_mm(),
             step_max_mm: self.step_max_mm,
             speed_max_mm_s: self.speed_max_mm_s,
         }
@@ -116,8 +129,13 @@ mod tests {
         let mut session = SessionConfig::default();
         g.apply_to_session(&mut session);
         let envelope = g.envelope();
-        assert_eq!(session.controller.geometry.z_floor_mm, 32.0);
+        // The tool's floor is 8 mm below the surface; every layer's target floor is 0.1 mm above
+        // it, more than the robot's repeatability.
+        assert_eq!(g.floor_z_mm(), 32.0);
+        assert_eq!(session.controller.geometry.z_floor_mm, 32.1);
         assert_eq!(session.safety.z_floor_mm, envelope.z_floor_mm);
+        assert_eq!(envelope.z_floor_mm, g.command_floor_z_mm());
+        assert!(g.floor_margin_mm > mock_hw::robot::RobotConfig::default().repeatability_mm);
         assert!(envelope.z_min_box_mm < envelope.z_floor_mm);
         let start = session.controller.geometry.start_mm;
         assert!(start[2] > g.site_mm[2] && start[2] < envelope.z_max_mm);

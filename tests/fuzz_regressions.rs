@@ -94,3 +94,69 @@ fn world_every_fault_at_once_finishes() {
         collision: Some((67, 67, 67, 67)),
     });
 }
+
+/// fuzz/artifacts/world/crash-fb88d192ec3af8f50f0aa98d820a96bf6c658085 (session 3).
+#[test]
+fn world_collision_with_reply_before_execution_keeps_the_robot_above_the_floor() {
+    check(&Case {
+        seed: 18_097_559_424_051_843_959,
+        preset: 150,
+        autonomous: true,
+        offset: 25,
+        sensor: Net {
+            loss: 142,
+            dup: 169,
+            reorder: 158,
+            delay: 154,
+            jitter: 0,
+            split: 130,
+            stall: None,
+        },
+        sensor_up: Net {
+            loss: 160,
+            dup: 215,
+            reorder: 64,
+            delay: 52,
+            jitter: 88,
+            split: 132,
+            stall: None,
+        },
+        robot: Net {
+            loss: 192,
+            dup: 91,
+            reorder: 25,
+            delay: 142,
+            jitter: 169,
+            split: 158,
+            stall: None,
+        },
+        robot_up: Net {
+            loss: 0,
+            dup: 130,
+            reorder: 182,
+            delay: 160,
+            jitter: 215,
+            split: 64,
+            stall: None,
+        },
+        box_drop: 88,
+        box_dup: 132,
+        box_truncate: 14,
+        box_odd: 192,
+        box_reorder: 0,
+        box_stall: None,
+        box_reboot_ms: None,
+        forced_status: None,
+        port_closed: None,
+        drop_connection_ms: None,
+        reply_delay_ms: None,
+        reply_drop: 8,
+        reply_before_execution: true,
+        segment_max_bytes: None,
+        state_stop_ms: None,
+        alarm_mid_move: None,
+        alarm_at_ds: None,
+        estop_at_ds: None,
+        collision: Some((6, 42, -79, -117)),
+    });
+}
