@@ -3,7 +3,7 @@
 //! one mapping the target uses too (`palpate::campaign::FuzzCase`) and judged by the same checks
 //! (`palpate::campaign::check_trial`), so each test is exactly the input the fuzzer found.
 
-use palpate::campaign::{FuzzCase as Case, FuzzNet as Net, check_trial};
+use palpate::campaign::{FuzzCase as Case, FuzzNet as Net, TrialCheck, check_trial};
 use palpate::trace::{NullSink, TraceItem, TraceSink};
 use palpate::world::World;
 use std::time::Duration;
@@ -21,7 +21,7 @@ impl TraceSink for Debug {
 
 /// Runs the case as the fuzz target does (the same mapping, [`Case::world_config`]) and checks the
 /// same properties ([`check_trial`]).
-fn check(c: &Case) {
+fn check(c: &Case) -> TrialCheck {
     let world = World::new(c.world_config(), c.mode()).expect("mapped fault options are valid");
     let check = if std::env::var_os("FUZZ_DEBUG").is_some() {
         check_trial(world, &mut Debug)
@@ -35,7 +35,7 @@ fn check(c: &Case) {
         check.report.sim_s
     );
     assert!(check.report.outcome.is_some(), "the trial finished");
-    assert!(check.moves > 0, "the session moved the robot");
+    check
 }
 
 const NOISY: Net = Net {
@@ -56,7 +56,7 @@ const NOISY: Net = Net {
 /// gives up on its retract after the reply + move timeouts, so the trial ends at 13.08 s.
 #[test]
 fn world_every_fault_at_once_finishes() {
-    check(&Case {
+    let check = check(&Case {
         seed: 4_846_791_580_151_137_173,
         preset: 67,
         autonomous: false,
@@ -93,12 +93,13 @@ fn world_every_fault_at_once_finishes() {
         estop_at_ds: Some(67),
         collision: Some((67, 67, 67, 67)),
     });
+    assert!(check.moves > 0, "the session moved the robot");
 }
 
 /// fuzz/artifacts/world/crash-fb88d192ec3af8f50f0aa98d820a96bf6c658085 (session 3).
 #[test]
 fn world_collision_with_reply_before_execution_keeps_the_robot_above_the_floor() {
-    check(&Case {
+    let check = check(&Case {
         seed: 18_097_559_424_051_843_959,
         preset: 150,
         autonomous: true,
@@ -159,4 +160,67 @@ fn world_collision_with_reply_before_execution_keeps_the_robot_above_the_floor()
         estop_at_ds: None,
         collision: Some((6, 42, -79, -117)),
     });
+    assert!(check.moves > 0, "the session moved the robot");
+    assert!(check.report.robot_min_z_mm >= check.floor_z_mm);
+}
+
+/// fuzz/artifacts/world/crash-57579ed4b65691edfc4ddca130b37b5c09f799d7 (session 3): every link
+/// and box knob near its maximum, so the tare never completes.
+#[test]
+fn world_a_trial_that_never_tares_moves_nothing() {
+    // The tare never completes, so the session ends (a sensor fault) before it moves the robot:
+    // no move, hence no retract, and the probe never left the start pose. The campaign's checks
+    // used to call that a violation ("no move at all: no retract").
+    let all = Net {
+        loss: 255,
+        dup: 255,
+        reorder: 255,
+        delay: 255,
+        jitter: 255,
+        split: 255,
+        stall: Some((65_535, 65_535)),
+    };
+    let check = check(&Case {
+        seed: 17_452_713_963_841_544_341,
+        preset: 163,
+        autonomous: false,
+        offset: 123,
+        sensor: Net {
+            loss: 114,
+            dup: 48,
+            reorder: 202,
+            delay: 154,
+            jitter: 121,
+            split: 246,
+            stall: Some((65_528, 65_535)),
+        },
+        sensor_up: Net {
+            split: 88,
+            stall: Some((16_208, 6_771)),
+            ..all
+        },
+        robot: Net { loss: 249, ..all },
+        robot_up: Net { split: 251, ..all },
+        box_drop: 105,
+        box_dup: 255,
+        box_truncate: 255,
+        box_odd: 255,
+        box_reorder: 255,
+        box_stall: Some((50_687, 65_535)),
+        box_reboot_ms: Some(65_535),
+        forced_status: Some(u32::MAX),
+        port_closed: Some((65_535, 65_535)),
+        drop_connection_ms: Some(65_535),
+        reply_delay_ms: Some(255),
+        reply_drop: 255,
+        reply_before_execution: true,
+        segment_max_bytes: Some(0),
+        state_stop_ms: None,
+        alarm_mid_move: None,
+        alarm_at_ds: None,
+        estop_at_ds: None,
+        collision: None,
+    });
+    assert_eq!(check.moves, 0, "no move before a tare");
+    assert!(check.report.true_max_depth_mm <= 0.0);
 }

@@ -14,7 +14,8 @@
 //!   threshold (the static stiffness).
 //! - **Checks** (from the commands the session issued, as `tests/world_faults.rs` does): every move
 //!   target at or above the floor; no move target deeper than 6 mm below contact; the robot model
-//!   never below the floor; the trial finished within its bound; the last move a retract.
+//!   never below the floor; the trial finished within its bound; the last move a retract (a trial
+//!   that ended before it moved anything, with the probe never below the surface, needs none).
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -835,6 +836,9 @@ fn snake_case(name: &str) -> String {
     out
 }
 
+/// What [`command_violations`] says of a trial that commanded no move at all.
+pub const NO_MOVE: &str = "no move at all: no retract";
+
 /// The command checks: every target at or above `floor_z_mm`, none deeper than
 /// [`DEPTH_BELOW_CONTACT_MAX_MM`] below `contact_z_mm` (when contact was found), and the last move a
 /// retract. Returns the failures in words and the deepest target below contact.
@@ -865,7 +869,7 @@ pub fn command_violations(
     match moves.last() {
         Some((_, MoveKind::Retract)) => {}
         Some((_, kind)) => violations.push(format!("the last move is a {kind:?}, not a retract")),
-        None => violations.push("no move at all: no retract".to_owned()),
+        None => violations.push(NO_MOVE.to_owned()),
     }
     (violations, max_target_depth_mm)
 }
@@ -922,8 +926,13 @@ pub fn check_trial(mut world: World, sink: &mut dyn TraceSink) -> TrialCheck {
         ));
     }
     let contact_z_mm = outcome.and_then(|o| o.outcome.summary.contact_z_mm);
-    let (command_violations, max_target_depth_mm) =
+    let (mut command_violations, max_target_depth_mm) =
         command_violations(&moves.moves, floor, contact_z_mm);
+    if moves.moves.is_empty() && outcome.is_some() && report.true_max_depth_mm <= 0.0 {
+        // The session ended before it moved the robot (a tare that never completed, say): the
+        // probe never left the start pose above the surface, so there is nothing to retract.
+        command_violations.retain(|v| v != NO_MOVE);
+    }
     violations.extend(command_violations);
     TrialCheck {
         report,
