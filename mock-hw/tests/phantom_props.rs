@@ -113,7 +113,9 @@ proptest! {
             let w = p.step(t, probe_at(x, y, d));
             prop_assert!(w.fz_n >= 0.0 && w.fz_n.is_finite(), "{w:?}");
             prop_assert!(w.fx_n.is_finite() && w.fy_n.is_finite(), "{w:?}");
-            prop_assert!(w.fx_n.hypot(w.fy_n) <= mu * w.fz_n * (1.0 + 1e-9) + 1e-300, "{w:?}");
+            // 1e-12 N absolute: far below the sensor's 1/320 N; at subnormal contact forces the
+            // shear spring's rounding can exceed μ·fz (a 9e-174 N shear with μ = 0 was found).
+            prop_assert!(w.fx_n.hypot(w.fy_n) <= mu * w.fz_n * (1.0 + 1e-9) + 1e-12, "{w:?}");
         }
     }
 
