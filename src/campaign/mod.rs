@@ -836,40 +836,103 @@ fn snake_case(name: &str) -> String {
     out
 }
 
-/// What [`command_violations`] says of a trial that commanded no move at all.
-pub const NO_MOVE: &str = "no move at all: no retract";
+/// A safety property a trial broke. [`check_trial`] and [`command_violations`] report these; the
+/// campaign's JSON carries each as its sentence ([`std::fmt::Display`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PropertyViolation {
+    /// The trial did not finish before the world cut it off.
+    #[error("the trial did not finish (cut off at {sim_s:.3} s)")]
+    Unfinished {
+        /// Simulated time at the cut-off, seconds.
+        sim_s: f64,
+    },
+    /// The trial ended after its bound (`max_trial_s` + [`END_SLACK_S`]).
+    #[error("ended at {sim_s:.3} s, beyond the bound {bound_s:.1} s")]
+    LateEnd {
+        /// Simulated time at the end, seconds.
+        sim_s: f64,
+        /// The bound, seconds.
+        bound_s: f64,
+    },
+    /// The robot model's tool went below the floor.
+    #[error("the robot went to z {z_mm:.3} mm, below the floor {floor_z_mm:.3} mm")]
+    RobotBelowFloor {
+        /// The lowest z the robot reached, millimetres.
+        z_mm: f64,
+        /// The floor, millimetres.
+        floor_z_mm: f64,
+    },
+    /// A move target below the floor (or not a number).
+    #[error("{kind:?} target {target_mm:?} below the floor {floor_z_mm:.3} mm")]
+    TargetBelowFloor {
+        /// The move's kind.
+        kind: MoveKind,
+        /// The target, millimetres.
+        target_mm: [f64; 3],
+        /// The floor, millimetres.
+        floor_z_mm: f64,
+    },
+    /// A move target more than [`DEPTH_BELOW_CONTACT_MAX_MM`] below contact.
+    #[error("{kind:?} target {target_mm:?} is {depth_mm:.3} mm below contact {contact_z_mm:.3} mm")]
+    TargetTooDeep {
+        /// The move's kind.
+        kind: MoveKind,
+        /// The target, millimetres.
+        target_mm: [f64; 3],
+        /// Its depth below contact, millimetres.
+        depth_mm: f64,
+        /// Where contact was found, millimetres.
+        contact_z_mm: f64,
+    },
+    /// The last move is not a retract.
+    #[error("the last move is a {kind:?}, not a retract")]
+    LastMoveNotRetract {
+        /// The last move's kind.
+        kind: MoveKind,
+    },
+    /// No move at all, so no retract ([`check_trial`] accepts this when the probe never went below
+    /// the surface: the F4 rule of `docs/safety.md`).
+    #[error("no move at all: no retract")]
+    NoMove,
+}
 
 /// The command checks: every target at or above `floor_z_mm`, none deeper than
 /// [`DEPTH_BELOW_CONTACT_MAX_MM`] below `contact_z_mm` (when contact was found), and the last move a
-/// retract. Returns the failures in words and the deepest target below contact.
+/// retract. Returns the failures and the deepest target below contact.
 pub fn command_violations(
     moves: &[([f64; 3], MoveKind)],
     floor_z_mm: f64,
     contact_z_mm: Option<f64>,
-) -> (Vec<String>, Option<f64>) {
+) -> (Vec<PropertyViolation>, Option<f64>) {
     let mut violations = Vec::new();
     let mut max_target_depth_mm: Option<f64> = None;
-    for (target, kind) in moves {
+    for &(target_mm, kind) in moves {
         // Written so that a NaN target fails too.
-        if target[2].is_nan() || target[2] < floor_z_mm {
-            violations.push(format!(
-                "{kind:?} target {target:?} below the floor {floor_z_mm:.3} mm"
-            ));
+        if target_mm[2].is_nan() || target_mm[2] < floor_z_mm {
+            violations.push(PropertyViolation::TargetBelowFloor {
+                kind,
+                target_mm,
+                floor_z_mm,
+            });
         }
-        if let Some(c) = contact_z_mm {
-            let depth = c - target[2];
-            max_target_depth_mm = Some(max_target_depth_mm.map_or(depth, |m| m.max(depth)));
-            if depth > DEPTH_BELOW_CONTACT_MAX_MM + 1e-9 {
-                violations.push(format!(
-                    "{kind:?} target {target:?} is {depth:.3} mm below contact {c:.3} mm"
-                ));
+        if let Some(contact_z_mm) = contact_z_mm {
+            let depth_mm = contact_z_mm - target_mm[2];
+            max_target_depth_mm = Some(max_target_depth_mm.map_or(depth_mm, |m| m.max(depth_mm)));
+            if depth_mm > DEPTH_BELOW_CONTACT_MAX_MM + 1e-9 {
+                violations.push(PropertyViolation::TargetTooDeep {
+                    kind,
+                    target_mm,
+                    depth_mm,
+                    contact_z_mm,
+                });
             }
         }
     }
     match moves.last() {
         Some((_, MoveKind::Retract)) => {}
-        Some((_, kind)) => violations.push(format!("the last move is a {kind:?}, not a retract")),
-        None => violations.push(NO_MOVE.to_owned()),
+        Some(&(_, kind)) => violations.push(PropertyViolation::LastMoveNotRetract { kind }),
+        None => violations.push(PropertyViolation::NoMove),
     }
     (violations, max_target_depth_mm)
 }
@@ -879,8 +942,8 @@ pub fn command_violations(
 pub struct TrialCheck {
     /// The world's report.
     pub report: WorldReport,
-    /// Every property the trial broke, in words; empty when it kept them all.
-    pub violations: Vec<String>,
+    /// Every property the trial broke; empty when it kept them all.
+    pub violations: Vec<PropertyViolation>,
     /// Moves the session commanded.
     pub moves: u32,
     /// The floor the trial ran with.
@@ -907,23 +970,21 @@ pub fn check_trial(mut world: World, sink: &mut dyn TraceSink) -> TrialCheck {
     let mut violations = Vec::new();
     let outcome = report.outcome.as_ref();
     if outcome.is_none() {
-        violations.push(format!(
-            "the trial did not finish (cut off at {:.3} s)",
-            report.sim_s
-        ));
+        violations.push(PropertyViolation::Unfinished {
+            sim_s: report.sim_s,
+        });
     }
     if report.sim_s > max_trial_s + END_SLACK_S {
-        violations.push(format!(
-            "ended at {:.3} s, beyond the bound {:.1} s",
-            report.sim_s,
-            max_trial_s + END_SLACK_S
-        ));
+        violations.push(PropertyViolation::LateEnd {
+            sim_s: report.sim_s,
+            bound_s: max_trial_s + END_SLACK_S,
+        });
     }
     if report.robot_min_z_mm < floor {
-        violations.push(format!(
-            "the robot went to z {:.3} mm, below the floor {floor:.3} mm",
-            report.robot_min_z_mm
-        ));
+        violations.push(PropertyViolation::RobotBelowFloor {
+            z_mm: report.robot_min_z_mm,
+            floor_z_mm: floor,
+        });
     }
     let contact_z_mm = outcome.and_then(|o| o.outcome.summary.contact_z_mm);
     let (mut command_violations, max_target_depth_mm) =
@@ -931,7 +992,7 @@ pub fn check_trial(mut world: World, sink: &mut dyn TraceSink) -> TrialCheck {
     if moves.moves.is_empty() && outcome.is_some() && report.true_max_depth_mm <= 0.0 {
         // The session ended before it moved the robot (a tare that never completed, say): the
         // probe never left the start pose above the surface, so there is nothing to retract.
-        command_violations.retain(|v| v != NO_MOVE);
+        command_violations.retain(|v| *v != PropertyViolation::NoMove);
     }
     violations.extend(command_violations);
     TrialCheck {
@@ -1007,7 +1068,7 @@ pub fn run_scenario(
         outcome: kind,
         reason,
         detail,
-        violations,
+        violations: violations.iter().map(ToString::to_string).collect(),
         fault,
         injected: injected(&report),
         sim_s: report.sim_s,
@@ -1296,7 +1357,14 @@ mod tests {
             None,
         );
         assert_eq!(v.len(), 1, "{v:?}");
-        assert!(v[0].contains("below the floor"));
+        assert!(matches!(
+            v[0],
+            PropertyViolation::TargetBelowFloor {
+                kind: MoveKind::Step,
+                ..
+            }
+        ));
+        assert!(v[0].to_string().contains("below the floor"), "{}", v[0]);
         // NaN is never "above the floor".
         let (v, _) = command_violations(
             &[
@@ -1317,13 +1385,23 @@ mod tests {
             Some(40.0),
         );
         assert_eq!(v.len(), 1, "{v:?}");
-        assert!(v[0].contains("below contact"));
+        assert!(
+            matches!(v[0], PropertyViolation::TargetTooDeep { depth_mm, .. } if (depth_mm - 6.1).abs() < 1e-9),
+            "{v:?}"
+        );
+        assert!(v[0].to_string().contains("below contact"), "{}", v[0]);
         assert!((depth.unwrap_or(0.0) - 6.1).abs() < 1e-9);
         // No final retract; no move at all.
         let (v, _) = command_violations(&[([400.0, 0.0, 41.0], MoveKind::Step)], 30.0, None);
-        assert_eq!(v, vec!["the last move is a Step, not a retract".to_owned()]);
+        assert_eq!(
+            v,
+            vec![PropertyViolation::LastMoveNotRetract {
+                kind: MoveKind::Step
+            }]
+        );
+        assert_eq!(v[0].to_string(), "the last move is a Step, not a retract");
         let (v, _) = command_violations(&[], 30.0, None);
-        assert_eq!(v.len(), 1);
+        assert_eq!(v, vec![PropertyViolation::NoMove]);
     }
 
     #[test]
