@@ -766,6 +766,72 @@ proptest::proptest! {
     }
 }
 
+/// What one box put out: every datagram with the time it was polled at, and its counters.
+type Run = (
+    Vec<(Duration, SocketAddr, Vec<u8>)>,
+    mock_hw::netft::Injected,
+);
+
+/// Polls `m` through `ops` (requests, waits) and returns what it put out.
+fn run_ops(mut m: NetFtBox<ScriptedProfile>, ops: &[(u8, u32, u32)]) -> Run {
+    let mut now = Duration::ZERO;
+    let mut out = Vec::new();
+    for &(op, arg, wait_us) in ops {
+        match op {
+            0 => {
+                let _ = m.handle_rdt_request(now, peer(1), &req(RdtCommand::RealTime, arg % 50));
+            }
+            1 => {
+                let _ = m.handle_rdt_request(now, peer(2), &req(RdtCommand::Buffered, arg % 50));
+            }
+            2 => {
+                let _ = m.handle_rdt_request(now, peer(1), &req(RdtCommand::Stop, 0));
+            }
+            _ => {}
+        }
+        now += Duration::from_micros(u64::from(wait_us));
+        while let Some((p, bytes)) = m.poll_datagram(now) {
+            out.push((now, p, bytes));
+        }
+    }
+    (out, *m.injected())
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(cases()))]
+
+    /// A quiet box (no delay, stall or reboot) hands a datagram over without its release queue:
+    /// the same bytes, at the same polls, with the same counters as a box whose datagrams go
+    /// through the queue (a stall window far beyond the run, which changes no datagram, turns the
+    /// shortcut off). Polls come late as well as on time, so several datagrams may be due at once.
+    #[test]
+    fn the_direct_path_matches_the_release_queue(
+        ops in proptest::collection::vec((0u8..4, 0u32..100, 0u32..30_000), 1..30),
+        rate_hz in proptest::sample::select(vec![100u32, 1000, 2000, 7000]),
+        buffer in 1u32..12,
+        seed: u64,
+    ) {
+        let opts = NetFtOptions {
+            rdt_rate_hz: rate_hz,
+            rdt_buffer_size: buffer,
+            noise_seed: seed,
+            ..NetFtOptions::default()
+        };
+        let profile = || ScriptedProfile::fz_ramp(Duration::ZERO, SEC, 40.0);
+        let direct = run_ops(NetFtBox::new(opts.clone(), profile()), &ops);
+        let far = Window::new(Duration::from_secs(1_000_000), SEC);
+        let queued_opts = NetFtOptions {
+            faults: FaultOptions { stall: Some(far), ..FaultOptions::default() },
+            ..opts
+        };
+        let queued = run_ops(NetFtBox::new(queued_opts, profile()), &ops);
+        proptest::prop_assert_eq!(direct.1, queued.1, "counters");
+        proptest::prop_assert_eq!(direct.0.len(), queued.0.len(), "datagrams");
+        let first_difference = direct.0.iter().zip(&queued.0).position(|(a, b)| a != b);
+        proptest::prop_assert_eq!(first_difference, None, "the first datagram that differs");
+    }
+}
+
 /// Promoted from a proptest regression: `comrdte=0` ends the stream and refuses new starts.
 #[test]
 fn rdt_disable_stops_the_stream() {

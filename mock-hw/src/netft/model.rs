@@ -215,6 +215,18 @@ struct InFlight {
     forced: u32,
 }
 
+/// A datagram just measured and encoded, before the fault knobs.
+#[derive(Debug)]
+struct Generated {
+    peer: SocketAddr,
+    stream_id: u64,
+    first_rdt: u32,
+    records: u32,
+    bytes: Vec<u8>,
+    saturated: u32,
+    forced: u32,
+}
+
 /// Datagrams waiting for release, ordered by `(release, order)`: a FIFO for the ones queued in
 /// order (every datagram of a box without delay faults) and a heap for the rest, merged on pop, so
 /// the order is exactly that of one priority queue.
@@ -733,11 +745,17 @@ impl<S: ForceSource> NetFtBox<S> {
             }
             return;
         }
+        if let Some(d) = self.measure_datagram() {
+            self.emit(at, d);
+        }
+    }
+
+    /// Measures and encodes the active stream's next datagram (each record at its own tick) and
+    /// advances the stream (`None` without a stream).
+    fn measure_datagram(&mut self) -> Option<Generated> {
         // The stream stays in place; its counters are advanced in locals (nothing the records
         // are measured with reads the stream) and written back after the loop.
-        let Some(s) = self.stream.as_ref() else {
-            return;
-        };
+        let s = self.stream.as_ref()?;
         let (peer, id, per_datagram, decimation) = (s.peer, s.id, s.per_datagram, s.decimation);
         let (mut next_rdt, mut next_tick) = (s.next_rdt, s.next_tick);
         // Records are encoded straight into a recycled buffer (see [`NetFtBox::recycle`]).
@@ -793,24 +811,28 @@ impl<S: ForceSource> NetFtBox<S> {
         if finished {
             self.stream = None;
         }
-        self.emit(at, peer, id, first_rdt, n, bytes, saturated, forced);
+        Some(Generated {
+            peer,
+            stream_id: id,
+            first_rdt,
+            records: n,
+            bytes,
+            saturated,
+            forced,
+        })
     }
 
-    #[allow(
-        clippy::too_many_arguments,
-        reason = "one call site; the fields of one generated datagram"
-    )]
-    fn emit(
-        &mut self,
-        at: Duration,
-        peer: SocketAddr,
-        stream_id: u64,
-        first_rdt: u32,
-        records: u32,
-        mut bytes: Vec<u8>,
-        saturated: u32,
-        forced: u32,
-    ) {
+    /// Queues a generated datagram for release, through the fault knobs.
+    fn emit(&mut self, at: Duration, generated: Generated) {
+        let Generated {
+            peer,
+            stream_id,
+            first_rdt,
+            records,
+            mut bytes,
+            saturated,
+            forced,
+        } = generated;
         if self.faults_quiet {
             // With every probability at zero and no jitter the draw picks nothing and the fault
             // generator serves nothing else: the datagram goes out unchanged after the fixed delay
@@ -920,8 +942,58 @@ impl<S: ForceSource> NetFtBox<S> {
 
     /// The next datagram due at or before `now`, with its destination.
     pub fn poll_datagram(&mut self, now: Duration) -> Option<(SocketAddr, Vec<u8>)> {
+        if self.direct() {
+            return self.poll_direct(now);
+        }
         self.advance(now);
         let item = self.in_flight.pop_due(now)?;
+        Some(self.release(item))
+    }
+
+    /// Whether a generated datagram goes out at once, unchanged: quiet fault knobs with no fixed
+    /// delay, no stall, no reboot to come, room in flight and nothing queued. Then the release queue
+    /// would only ever hold the datagram being polled, so [`NetFtBox::poll_datagram`] skips it.
+    #[inline]
+    fn direct(&self) -> bool {
+        self.faults_quiet
+            && self.opts.faults.delay == Duration::ZERO
+            && self.opts.faults.stall.is_none()
+            && self.pending_reboot().is_none()
+            && self.opts.max_in_flight > 0
+            && self.in_flight.len() == 0
+    }
+
+    /// [`NetFtBox::poll_datagram`] when [`NetFtBox::direct`]: exactly what advancing, queueing and
+    /// popping would do — the same records, draws and counters — one datagram per call.
+    fn poll_direct(&mut self, now: Duration) -> Option<(SocketAddr, Vec<u8>)> {
+        let at = self.next_generation().filter(|&g| g <= now)?;
+        let Generated {
+            peer,
+            stream_id,
+            first_rdt,
+            records,
+            bytes,
+            saturated,
+            forced,
+        } = self.measure_datagram()?;
+        self.order += 1;
+        Some(self.release(InFlight {
+            release: at,
+            order: self.order,
+            peer,
+            bytes,
+            stream_id,
+            first_rdt,
+            records,
+            valid: true,
+            duplicate: false,
+            saturated,
+            forced,
+        }))
+    }
+
+    /// Counts a datagram out of the box and hands it over.
+    fn release(&mut self, item: InFlight) -> (SocketAddr, Vec<u8>) {
         self.injected.datagrams_sent += 1;
         if item.valid {
             self.injected.records_sent += u64::from(item.records);
@@ -942,7 +1014,7 @@ impl<S: ForceSource> NetFtBox<S> {
                 }
             }
         }
-        Some((item.peer, item.bytes))
+        (item.peer, item.bytes)
     }
 
     /// The earliest time at which [`NetFtBox::poll_datagram`] returns something (or state changes).
