@@ -180,6 +180,9 @@ pub struct Netem {
     queue: BinaryHeap<Reverse<Pending>>,
     /// The fixed delay as a duration (computed once).
     fixed_delay: Duration,
+    /// A datagram link whose only impairment is the fixed delay: nothing is drawn, so
+    /// [`Netem::send`] takes its short path.
+    delay_only: bool,
     order: u64,
     last_stream_at: Duration,
     stats: NetemStats,
@@ -195,6 +198,12 @@ impl Netem {
         Ok(Self {
             kind,
             fixed_delay: Duration::from_secs_f64(config.delay_ms / 1000.0),
+            delay_only: kind == LinkKind::Datagram
+                && config.loss_probability == 0.0
+                && config.duplicate_probability == 0.0
+                && config.reorder_probability == 0.0
+                && config.jitter_ms == 0.0
+                && config.stalls.is_empty(),
             config,
             rng: ChaCha8Rng::seed_from_u64(seed),
             fifo: VecDeque::new(),
@@ -285,6 +294,13 @@ impl Netem {
     /// Hands `payload` to the link at time `now`.
     pub fn send(&mut self, now: Duration, payload: Vec<u8>) {
         self.stats.sent += 1;
+        if self.delay_only {
+            // What the datagram path below does when every probability is zero, with no jitter and
+            // no stall: nothing is drawn, and the packet waits the fixed delay.
+            let at = now + self.fixed_delay;
+            self.enqueue(at, payload);
+            return;
+        }
         match self.kind {
             LinkKind::Datagram => {
                 if self.chance(self.config.loss_probability) {

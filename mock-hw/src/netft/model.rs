@@ -198,6 +198,9 @@ struct Stream {
     decimation: u64,
     per_datagram: u32,
     remaining: Option<u32>,
+    /// When the next datagram is generated: the model time of its last record's tick (kept by
+    /// [`NetFtBox::refresh_generation`] whenever `next_tick` moves; a reboot drops the stream).
+    gen_at: Duration,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -699,10 +702,27 @@ impl<S: ForceSource> NetFtBox<S> {
     }
 
     /// Next generation time of the active stream (tick of the datagram's last record).
+    #[inline]
     fn next_generation(&self) -> Option<Duration> {
         let s = self.stream.as_ref()?;
+        debug_assert_eq!(s.gen_at, self.generation_time(s), "stale generation time");
+        Some(s.gen_at)
+    }
+
+    /// The model time of the tick of `s`'s next datagram's last record.
+    fn generation_time(&self, s: &Stream) -> Duration {
         let last_tick = s.next_tick + s.decimation * u64::from(s.per_datagram.saturating_sub(1));
-        Some(self.tick_time(last_tick))
+        self.tick_time(last_tick)
+    }
+
+    /// Recomputes the stream's generation time after its `next_tick` moved.
+    fn refresh_generation(&mut self) {
+        if let Some(s) = self.stream.as_ref() {
+            let at = self.generation_time(s);
+            if let Some(s) = self.stream.as_mut() {
+                s.gen_at = at;
+            }
+        }
     }
 
     fn pending_reboot(&self) -> Option<Duration> {
@@ -743,6 +763,7 @@ impl<S: ForceSource> NetFtBox<S> {
             if let Some(s) = self.stream.as_mut() {
                 s.next_tick = s.next_tick.max(resume_tick);
             }
+            self.refresh_generation();
             return;
         }
         if let Some(d) = self.measure_datagram() {
@@ -810,6 +831,8 @@ impl<S: ForceSource> NetFtBox<S> {
         };
         if finished {
             self.stream = None;
+        } else {
+            self.refresh_generation();
         }
         Some(Generated {
             peer,
@@ -1082,7 +1105,9 @@ impl<S: ForceSource> NetFtBox<S> {
                     decimation,
                     per_datagram,
                     remaining: (req.sample_count != 0).then_some(req.sample_count),
+                    gen_at: Duration::ZERO,
                 });
+                self.refresh_generation();
             }
             _ => {}
         }
