@@ -230,6 +230,25 @@ struct Generated {
     forced: u32,
 }
 
+impl Generated {
+    /// The datagram, unchanged, to be released at `release` as the box's `order`-th.
+    fn into_in_flight(self, release: Duration, order: u64) -> InFlight {
+        InFlight {
+            release,
+            order,
+            peer: self.peer,
+            bytes: self.bytes,
+            stream_id: self.stream_id,
+            first_rdt: self.first_rdt,
+            records: self.records,
+            valid: true,
+            duplicate: false,
+            saturated: self.saturated,
+            forced: self.forced,
+        }
+    }
+}
+
 /// Datagrams waiting for release, ordered by `(release, order)`: a FIFO for the ones queued in
 /// order (every datagram of a box without delay faults) and a heap for the rest, merged on pop, so
 /// the order is exactly that of one priority queue.
@@ -846,36 +865,17 @@ impl<S: ForceSource> NetFtBox<S> {
     }
 
     /// Queues a generated datagram for release, through the fault knobs.
-    fn emit(&mut self, at: Duration, generated: Generated) {
-        let Generated {
-            peer,
-            stream_id,
-            first_rdt,
-            records,
-            mut bytes,
-            saturated,
-            forced,
-        } = generated;
+    fn emit(&mut self, at: Duration, mut generated: Generated) {
         if self.faults_quiet {
             // With every probability at zero and no jitter the draw picks nothing and the fault
             // generator serves nothing else: the datagram goes out unchanged after the fixed delay
             // (a quiet box is the common case, at up to 7 kHz).
             self.order += 1;
-            self.in_flight.push(InFlight {
-                release: at + self.opts.faults.delay,
-                order: self.order,
-                peer,
-                bytes,
-                stream_id,
-                first_rdt,
-                records,
-                valid: true,
-                duplicate: false,
-                saturated,
-                forced,
-            });
+            let item = generated.into_in_flight(at + self.opts.faults.delay, self.order);
+            self.in_flight.push(item);
             return;
         }
+        let records = generated.records;
         let f = self.opts.faults.clone();
         let draw: f64 = self.fault_rng.random::<f64>();
         let mut release = at + f.delay;
@@ -899,13 +899,14 @@ impl<S: ForceSource> NetFtBox<S> {
             return;
         } else if pick(f.truncate_probability) {
             let k = self.fault_rng.random_range(1..=35usize);
+            let bytes = &mut generated.bytes;
             bytes.truncate(bytes.len().saturating_sub(k).max(1));
             self.injected.datagrams_truncated += 1;
             self.injected.records_lost += u64::from(records);
             valid = false;
         } else if pick(f.odd_length_probability) {
             let k = self.fault_rng.random_range(1..=35usize);
-            bytes.extend(std::iter::repeat_n(0xA5, k));
+            generated.bytes.extend(std::iter::repeat_n(0xA5, k));
             self.injected.datagrams_odd_length += 1;
             self.injected.records_lost += u64::from(records);
             valid = false;
@@ -918,19 +919,8 @@ impl<S: ForceSource> NetFtBox<S> {
             release += period * k + Duration::from_nanos(1);
         }
         self.order += 1;
-        let item = InFlight {
-            release,
-            order: self.order,
-            peer,
-            bytes,
-            stream_id,
-            first_rdt,
-            records,
-            valid,
-            duplicate: false,
-            saturated,
-            forced,
-        };
+        let mut item = generated.into_in_flight(release, self.order);
+        item.valid = valid;
         if duplicate {
             self.injected.records_duplicated += u64::from(records);
             let mut copy = item.clone();
@@ -990,29 +980,10 @@ impl<S: ForceSource> NetFtBox<S> {
     /// popping would do — the same records, draws and counters — one datagram per call.
     fn poll_direct(&mut self, now: Duration) -> Option<(SocketAddr, Vec<u8>)> {
         let at = self.next_generation().filter(|&g| g <= now)?;
-        let Generated {
-            peer,
-            stream_id,
-            first_rdt,
-            records,
-            bytes,
-            saturated,
-            forced,
-        } = self.measure_datagram()?;
+        let generated = self.measure_datagram()?;
         self.order += 1;
-        Some(self.release(InFlight {
-            release: at,
-            order: self.order,
-            peer,
-            bytes,
-            stream_id,
-            first_rdt,
-            records,
-            valid: true,
-            duplicate: false,
-            saturated,
-            forced,
-        }))
+        let item = generated.into_in_flight(at, self.order);
+        Some(self.release(item))
     }
 
     /// Counts a datagram out of the box and hands it over.
