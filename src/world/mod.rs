@@ -12,6 +12,7 @@
 //! - **The same glue as the real-time runner**: [`Session`] and [`FanucBridge`] / [`netft_event`].
 //! - **Faults** are one options struct, [`FaultOptions`], over both links and both devices.
 
+mod hash;
 pub mod netem;
 pub mod tissue;
 
@@ -34,6 +35,7 @@ use crate::glue::{FanucBridge, netft_event};
 use crate::recording::RawLink;
 use crate::session::{Session, SessionConfig, SessionError, SessionOutcome, SessionOutput};
 use crate::trace::{TraceItem, TraceSink};
+use hash::TraceHash;
 use netem::{LinkKind, Netem, NetemConfig, NetemConfigError};
 use tissue::{ProbePose, TissueSource};
 
@@ -196,8 +198,9 @@ pub struct WorldReport {
     /// Loop steps taken.
     pub steps: u64,
     /// Hash of the full trace (every item the sink received: force samples and robot states field
-    /// by field, raw bytes as they are, the other items as their JSON lines), word-wise and
-    /// platform-independent: equal hashes mean equal runs.
+    /// by field, raw bytes as they are, the other items through their serde data model, each value
+    /// as a type tag and its bits), word-wise and platform-independent: equal hashes mean equal
+    /// runs.
     pub trace_hash: u64,
     /// Trace items.
     pub trace_items: u64,
@@ -213,106 +216,11 @@ pub struct WorldReport {
     pub netft_injected: mock_hw::netft::Injected,
 }
 
-/// The trace hash: word-wise, one 64 × 64 → 128-bit folded multiply (wyhash's "mum") per pair of
-/// little-endian 64-bit words, so it is fast on a 1 kHz trace and the same on every platform.
-struct TraceHash {
-    state: u64,
-    pending: Option<u64>,
-}
-
-const HASH_K0: u64 = 0xa076_1d64_78bd_642f;
-const HASH_K1: u64 = 0xe703_7ed1_a0b4_28db;
-
-impl TraceHash {
-    fn new() -> Self {
-        Self {
-            state: 0x243f_6a88_85a3_08d3,
-            pending: None,
-        }
-    }
-
-    /// Mixes two words in. The rotated old state is folded back so that no word value can erase
-    /// it.
-    fn mix(&mut self, a: u64, b: u64) {
-        let product = u128::from(a ^ self.state ^ HASH_K0) * u128::from(b ^ HASH_K1);
-        self.state = (product as u64) ^ ((product >> 64) as u64) ^ self.state.rotate_left(29);
-    }
-
-    /// Adds one word (mixed in pairs).
-    fn word(&mut self, w: u64) {
-        match self.pending.take() {
-            Some(a) => self.mix(a, w),
-            None => self.pending = Some(w),
-        }
-    }
-
-    fn f64(&mut self, v: f64) {
-        self.word(v.to_bits());
-    }
-
-    /// Adds several words: exactly `word` for each in turn, with the pairs mixed without the
-    /// pending-word bookkeeping in between.
-    #[inline]
-    fn words(&mut self, mut ws: &[u64]) {
-        if let Some(a) = self.pending.take() {
-            let Some((&b, rest)) = ws.split_first() else {
-                self.pending = Some(a);
-                return;
-            };
-            self.mix(a, b);
-            ws = rest;
-        }
-        let mut pairs = ws.chunks_exact(2);
-        for pair in &mut pairs {
-            if let &[a, b] = pair {
-                self.mix(a, b);
-            }
-        }
-        if let &[last] = pairs.remainder() {
-            self.pending = Some(last);
-        }
-    }
-
-    /// Mixes a byte string in: its 8-byte words (the last one zero-padded), then its length.
-    fn bytes(&mut self, bytes: &[u8]) {
-        let mut chunks = bytes.chunks_exact(8);
-        for chunk in &mut chunks {
-            let mut w = [0u8; 8];
-            w.copy_from_slice(chunk);
-            self.word(u64::from_le_bytes(w));
-        }
-        let rest = chunks.remainder();
-        if !rest.is_empty() {
-            let mut w = [0u8; 8];
-            for (d, s) in w.iter_mut().zip(rest) {
-                *d = *s;
-            }
-            self.word(u64::from_le_bytes(w));
-        }
-        self.word(bytes.len() as u64);
-    }
-
-    /// The final value (SplitMix64's finaliser over the state).
-    fn finish(&self) -> u64 {
-        let mut z = self.state;
-        if let Some(last) = self.pending {
-            // An odd word out: mix it with a marker (on a copy; the stream may go on).
-            let product = u128::from(last ^ z ^ HASH_K0) * u128::from(HASH_K1 ^ 1);
-            z = (product as u64) ^ ((product >> 64) as u64) ^ z.rotate_left(29);
-        }
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-}
-
 /// A sink that hashes every item and forwards it.
 struct Hashing<'a> {
     inner: &'a mut dyn TraceSink,
     hash: TraceHash,
     items: u64,
-    /// Reused buffer for the JSON lines of the rarer items.
-    scratch: Vec<u8>,
 }
 
 impl TraceSink for Hashing<'_> {
@@ -366,9 +274,11 @@ impl TraceSink for Hashing<'_> {
             }
             other => {
                 self.hash.word(4);
-                self.scratch.clear();
-                let _ = serde_json::to_writer(&mut self.scratch, &other.line());
-                self.hash.bytes(&self.scratch);
+                // Through the serde data model: no text is formatted (a derived impl never
+                // fails; if one did, the failure is hashed as a mark, the same on every run).
+                if hash::hash_serialized(&mut self.hash, &other.line()).is_err() {
+                    self.hash.word(u64::MAX);
+                }
             }
         }
         self.inner.record(t, item);
@@ -689,7 +599,6 @@ impl World {
             inner: sink,
             hash: TraceHash::new(),
             items: 0,
-            scratch: Vec::new(),
         };
         let end = Duration::from_secs_f64(self.config.max_sim_s);
         let mut outcome = None;
@@ -997,40 +906,5 @@ impl World {
                 }
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn words_hash_exactly_like_one_word_at_a_time() {
-        // Every split of a stream of words into batches gives the hash of the word-wise stream,
-        // whatever the parity before a batch.
-        let stream: Vec<u64> = (0..23_u64)
-            .map(|i| i.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ (i << 7))
-            .collect();
-        let mut one = TraceHash::new();
-        for &w in &stream {
-            one.word(w);
-        }
-        for first in 0..stream.len() {
-            for second in first..stream.len() {
-                let mut batched = TraceHash::new();
-                batched.words(&stream[..first]);
-                batched.words(&stream[first..second]);
-                batched.words(&stream[second..]);
-                assert_eq!(batched.finish(), one.finish(), "split at {first}, {second}");
-                assert_eq!(batched.pending, one.pending);
-            }
-        }
-        let mut other = TraceHash::new();
-        other.words(&stream[1..]);
-        assert_ne!(
-            other.finish(),
-            one.finish(),
-            "a different stream hashes differently"
-        );
     }
 }
