@@ -322,53 +322,59 @@ impl ser::Serializer for &mut HashSerializer<'_> {
     }
 }
 
-impl ser::SerializeSeq for &mut HashSerializer<'_> {
-    type Ok = ();
-    type Error = HashError;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), HashError> {
-        value.serialize(&mut **self)
-    }
-    fn end(self) -> Result<(), HashError> {
-        self.hash.word(tag::END);
-        Ok(())
-    }
+/// The element-wise compound serializers: each element hashed in turn, then an END word.
+macro_rules! elements {
+    ($($trait:ident :: $method:ident),+) => {$(
+        impl ser::$trait for &mut HashSerializer<'_> {
+            type Ok = ();
+            type Error = HashError;
+            fn $method<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), HashError> {
+                value.serialize(&mut **self)
+            }
+            fn end(self) -> Result<(), HashError> {
+                self.hash.word(tag::END);
+                Ok(())
+            }
+        }
+    )+};
 }
 
-impl ser::SerializeTuple for &mut HashSerializer<'_> {
-    type Ok = ();
-    type Error = HashError;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), HashError> {
-        value.serialize(&mut **self)
-    }
-    fn end(self) -> Result<(), HashError> {
-        self.hash.word(tag::END);
-        Ok(())
-    }
+elements!(
+    SerializeSeq::serialize_element,
+    SerializeTuple::serialize_element,
+    SerializeTupleStruct::serialize_field,
+    SerializeTupleVariant::serialize_field
+);
+
+/// The field-wise compound serializers: each field hashed by name and value (a skipped field by
+/// name and NONE), then an END word.
+macro_rules! fields {
+    ($($trait:ident),+) => {$(
+        impl ser::$trait for &mut HashSerializer<'_> {
+            type Ok = ();
+            type Error = HashError;
+            fn serialize_field<T: Serialize + ?Sized>(
+                &mut self,
+                key: &'static str,
+                value: &T,
+            ) -> Result<(), HashError> {
+                self.name(key);
+                value.serialize(&mut **self)
+            }
+            fn skip_field(&mut self, key: &'static str) -> Result<(), HashError> {
+                self.name(key);
+                self.hash.word(tag::NONE);
+                Ok(())
+            }
+            fn end(self) -> Result<(), HashError> {
+                self.hash.word(tag::END);
+                Ok(())
+            }
+        }
+    )+};
 }
 
-impl ser::SerializeTupleStruct for &mut HashSerializer<'_> {
-    type Ok = ();
-    type Error = HashError;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), HashError> {
-        value.serialize(&mut **self)
-    }
-    fn end(self) -> Result<(), HashError> {
-        self.hash.word(tag::END);
-        Ok(())
-    }
-}
-
-impl ser::SerializeTupleVariant for &mut HashSerializer<'_> {
-    type Ok = ();
-    type Error = HashError;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), HashError> {
-        value.serialize(&mut **self)
-    }
-    fn end(self) -> Result<(), HashError> {
-        self.hash.word(tag::END);
-        Ok(())
-    }
-}
+fields!(SerializeStruct, SerializeStructVariant);
 
 impl ser::SerializeMap for &mut HashSerializer<'_> {
     type Ok = ();
@@ -378,50 +384,6 @@ impl ser::SerializeMap for &mut HashSerializer<'_> {
     }
     fn serialize_value<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), HashError> {
         value.serialize(&mut **self)
-    }
-    fn end(self) -> Result<(), HashError> {
-        self.hash.word(tag::END);
-        Ok(())
-    }
-}
-
-impl ser::SerializeStruct for &mut HashSerializer<'_> {
-    type Ok = ();
-    type Error = HashError;
-    fn serialize_field<T: Serialize + ?Sized>(
-        &mut self,
-        key: &'static str,
-        value: &T,
-    ) -> Result<(), HashError> {
-        self.name(key);
-        value.serialize(&mut **self)
-    }
-    fn skip_field(&mut self, key: &'static str) -> Result<(), HashError> {
-        self.name(key);
-        self.hash.word(tag::NONE);
-        Ok(())
-    }
-    fn end(self) -> Result<(), HashError> {
-        self.hash.word(tag::END);
-        Ok(())
-    }
-}
-
-impl ser::SerializeStructVariant for &mut HashSerializer<'_> {
-    type Ok = ();
-    type Error = HashError;
-    fn serialize_field<T: Serialize + ?Sized>(
-        &mut self,
-        key: &'static str,
-        value: &T,
-    ) -> Result<(), HashError> {
-        self.name(key);
-        value.serialize(&mut **self)
-    }
-    fn skip_field(&mut self, key: &'static str) -> Result<(), HashError> {
-        self.name(key);
-        self.hash.word(tag::NONE);
-        Ok(())
     }
     fn end(self) -> Result<(), HashError> {
         self.hash.word(tag::END);

@@ -130,12 +130,16 @@ impl NetemConfig {
 
     /// Whether this link is perfect (no impairment at all).
     pub fn is_perfect(&self) -> bool {
+        self.is_delay_only() && self.delay_ms == 0.0 && self.split_probability == 0.0
+    }
+
+    /// Whether a datagram on this link meets nothing but the fixed delay: no loss, duplicate,
+    /// reorder, jitter or stall (a split applies to stream links only).
+    pub fn is_delay_only(&self) -> bool {
         self.loss_probability == 0.0
             && self.duplicate_probability == 0.0
             && self.reorder_probability == 0.0
-            && self.delay_ms == 0.0
             && self.jitter_ms == 0.0
-            && self.split_probability == 0.0
             && self.stalls.is_empty()
     }
 }
@@ -198,12 +202,7 @@ impl Netem {
         Ok(Self {
             kind,
             fixed_delay: Duration::from_secs_f64(config.delay_ms / 1000.0),
-            delay_only: kind == LinkKind::Datagram
-                && config.loss_probability == 0.0
-                && config.duplicate_probability == 0.0
-                && config.reorder_probability == 0.0
-                && config.jitter_ms == 0.0
-                && config.stalls.is_empty(),
+            delay_only: kind == LinkKind::Datagram && config.is_delay_only(),
             config,
             rng: ChaCha8Rng::seed_from_u64(seed),
             fifo: VecDeque::new(),
