@@ -9,10 +9,10 @@
 
 use controller::Mode;
 use mock_hw::phantom::Preset;
-use palpate::cellconfig::CellConfig;
-use palpate::embedded::{EmulatorAddrs, EmulatorOptions, Emulators};
-use palpate::runner::{Connection, NoProgress};
-use palpate::trace::NullSink;
+use palpate::host::trace::NullSink;
+use palpate::rt::cellconfig::CellConfig;
+use palpate::rt::embedded::{EmulatorAddrs, EmulatorOptions, Emulators};
+use palpate::rt::runner::{Connection, NoProgress};
 
 fn main() {
     let seconds: f64 = std::env::var("PALPATE_BENCH_S")
@@ -22,7 +22,7 @@ fn main() {
     let priority: Option<u8> = std::env::var("PALPATE_BENCH_RT")
         .ok()
         .and_then(|s| s.parse().ok());
-    let (runtime, refused) = palpate::realtime::runtime(2, priority).expect("runtime");
+    let (runtime, refused) = palpate::rt::realtime::runtime(2, priority).expect("runtime");
     match (priority, refused) {
         (None, _) => println!("scheduling: normal (SCHED_OTHER)"),
         (Some(p), None) => println!("scheduling: SCHED_FIFO priority {p}"),

@@ -16,8 +16,8 @@
 use std::time::Instant;
 
 use controller::Mode;
-use palpate::trace::NullSink;
-use palpate::world::{World, WorldConfig, WorldReport};
+use palpate::host::trace::NullSink;
+use palpate::sim::world::{World, WorldConfig, WorldReport};
 
 /// CPU time of this thread's process so far, nanoseconds (Linux), if known.
 fn cpu_ns() -> Option<u64> {

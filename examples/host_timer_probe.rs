@@ -37,7 +37,7 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(10.0);
     println!("normal priority: {}", probe(seconds));
-    match palpate::realtime::set_current_thread_fifo(50) {
+    match palpate::rt::realtime::set_current_thread_fifo(50) {
         Ok(()) => println!("SCHED_FIFO 50:   {}", probe(seconds)),
         Err(e) => println!("SCHED_FIFO 50:   not measured: {e}"),
     }

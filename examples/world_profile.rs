@@ -4,8 +4,8 @@
 //! total real-time factor (on wall time and, where Linux reports it, on CPU time). `QUIET=1` prints
 //! only the total.
 use controller::Mode;
-use palpate::trace::NullSink;
-use palpate::world::{World, WorldConfig};
+use palpate::host::trace::NullSink;
+use palpate::sim::world::{World, WorldConfig};
 
 /// CPU time of this process so far, nanoseconds (Linux `/proc/self/schedstat`), if known.
 fn cpu_ns() -> Option<u64> {

@@ -1,31 +1,25 @@
-//! # palpate — the glue between the controller and the adapters
+//! # palpate — the PC side of a palpation cell, its emulated twin, and the tools around them
 //!
 //! This package joins the three crates: the pure `controller`, the `adapters` (codecs, link state
-//! machines, transports) and the `mock-hw` device models. It holds the glue that turns controller
-//! outputs into adapter requests and adapter events into controller inputs (written once), the seeded
-//! virtual-time **world** that runs all of them in one thread, the real-time tokio **runner**, and the
-//! CLI.
+//! machines, transports) and the `mock-hw` device models. Its tree shows what is pure and what does
+//! IO:
 //!
-//! The world never opens a socket, never reads the clock and draws every random choice from one
-//! printed seed; the runner differs from it only in IO and clock.
+//! - [`host`] — **pure**: the one PC-side core ([`host::Host`]: both link state machines, the
+//!   session with the controller and the safety monitor, the Fanuc bridge), the trace vocabulary,
+//!   frames and the cell geometry. It never reads a clock, never blocks, never opens a socket.
+//! - [`sim`] — **pure**: the seeded virtual-time world (the host plus the device models and a
+//!   network emulator), the fault campaign. Every random choice comes from one printed seed.
+//! - [`rt`] — **IO**: the real-time tokio runner (the host plus sockets, a serial line and the
+//!   clock), MCAP recording, replay (the host plus recorded inputs), the in-process emulators and the
+//!   cell configuration.
+//! - [`analysis`] — the paper's experiment protocol, statistics, figures and AR fitting.
+//! - [`cli`] — the `palpate` command line.
+//!
+//! Nothing outside [`host`] drives the session, the bridge or the links: the world, the runner and
+//! the replay differ only in where the host's inputs come from and where its outputs go.
 
-pub mod campaign;
-pub mod cellconfig;
+pub mod analysis;
 pub mod cli;
-pub mod embedded;
-pub mod experiment;
-pub mod figures;
-pub mod fitar;
-pub mod frames;
-pub mod geometry;
-pub mod glue;
-mod mcapread;
-pub mod realtime;
-pub mod recording;
-pub mod replay;
-pub mod runner;
-pub mod safety;
-pub mod session;
-pub mod stats;
-pub mod trace;
-pub mod world;
+pub mod host;
+pub mod rt;
+pub mod sim;

@@ -2,7 +2,7 @@
 //! every class does what it is meant to (the fault shows, the classes that must abort do, the
 //! control group completes), and the report is the same whatever the thread count and sharding.
 
-use palpate::campaign::{
+use palpate::sim::campaign::{
     CampaignOptions, CampaignReport, FaultClass, OutcomeKind, Shard, Side, merge, run,
 };
 

@@ -8,12 +8,12 @@
 //! `EXPERIMENT_OUT=DIR` chooses the output directory (default: a temporary one);
 //! `EXPERIMENT_THREADS=N` the thread count; `PALPATE_SEED=N` the seed (default 1).
 
-use palpate::experiment::{self, ExperimentOptions};
+use palpate::analysis::experiment::{self, ExperimentOptions};
 
 #[test]
 #[ignore = "the full protocol: run with --release -- --ignored --nocapture"]
 fn default_protocol() {
-    let seed = palpate::world::seed_from_env(1).expect("PALPATE_SEED is a number");
+    let seed = palpate::sim::world::seed_from_env(1).expect("PALPATE_SEED is a number");
     let threads = std::env::var("EXPERIMENT_THREADS")
         .ok()
         .and_then(|t| t.parse().ok());

@@ -4,12 +4,12 @@
 use std::collections::BTreeMap;
 
 use mock_hw::phantom::Preset;
-use palpate::experiment::{
+use palpate::analysis::experiment::{
     self, ExperimentError, ExperimentOptions, Series, TrialMode, TrialResult, TrialRunner,
     TrialSpec, TrialStatus, Window,
 };
-use palpate::stats::ranksum::rank_sum_exact;
-use palpate::world::WorldConfig;
+use palpate::analysis::stats::ranksum::rank_sum_exact;
+use palpate::sim::world::WorldConfig;
 use serde_json::Value;
 
 /// The paper's protocol with shortened waits (as `tests/common/mod.rs`'s `quick_config`): the

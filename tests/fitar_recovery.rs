@@ -10,9 +10,9 @@ use std::time::Duration;
 
 use controller::Mode;
 use mock_hw::phantom::Preset;
-use palpate::fitar::{self, FitArError, FitMethod, FitReport};
-use palpate::recording::{ForceRecord, IterationRow, Recorder, RecorderOptions};
-use palpate::world::{World, WorldConfig};
+use palpate::analysis::fitar::{self, FitArError, FitMethod, FitReport};
+use palpate::rt::recording::{ForceRecord, IterationRow, Recorder, RecorderOptions};
+use palpate::sim::world::{World, WorldConfig};
 
 const A: [f64; 3] = [1.0, -1.706, 0.721];
 const C: f64 = 0.02;

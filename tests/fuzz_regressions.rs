@@ -1,11 +1,11 @@
 //! Crashes found by the `world` fuzz target (`fuzz/fuzz_targets/world.rs`), each replayed as a
 //! named test on stable `cargo test`. Each case is the fuzzer's raw numbers, mapped to a world by the
-//! one mapping the target uses too (`palpate::campaign::FuzzCase`) and judged by the same checks
-//! (`palpate::campaign::check_trial`), so each test is exactly the input the fuzzer found.
+//! one mapping the target uses too (`palpate::sim::campaign::FuzzCase`) and judged by the same checks
+//! (`palpate::sim::campaign::check_trial`), so each test is exactly the input the fuzzer found.
 
-use palpate::campaign::{FuzzCase as Case, FuzzNet as Net, TrialCheck, check_trial};
-use palpate::trace::{NullSink, TraceItem, TraceSink};
-use palpate::world::World;
+use palpate::host::trace::{NullSink, TraceItem, TraceSink};
+use palpate::sim::campaign::{FuzzCase as Case, FuzzNet as Net, TrialCheck, check_trial};
+use palpate::sim::world::World;
 use std::time::Duration;
 
 /// With `FUZZ_DEBUG` set, prints every trace item but force samples and raw bytes (to stderr).

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use palpate::replay::{Input, Recorded, replay};
+use palpate::rt::replay::{Input, Recorded, replay};
 
 const BIN: &str = env!("CARGO_BIN_EXE_palpate");
 
@@ -190,7 +190,7 @@ mod corrupted {
             let len = recorded.inputs.len();
             recorded.inputs.truncate(((keep * len as f64) as usize).max(1));
             let path = fixture();
-            let (_, sent) = palpate::replay::replay_sent(&path, &recorded).expect("replays");
+            let (_, sent) = palpate::rt::replay::replay_sent(&path, &recorded).expect("replays");
             let safety = &recorded.checkpoint.session.safety;
             let mut moves = 0;
             for bytes in &sent.fanuc_tx {

@@ -4,8 +4,8 @@
 
 use std::time::Duration;
 
-use palpate::cellconfig::CellConfig;
-use palpate::safety::{SafetyMonitor, Verdict, Violation};
+use palpate::host::safety::{SafetyMonitor, Verdict, Violation};
+use palpate::rt::cellconfig::CellConfig;
 
 /// A command source that is not the controller: approach in 0.5 mm steps, then jump to 7 mm deep.
 struct ScriptedSource {

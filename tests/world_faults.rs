@@ -1,5 +1,5 @@
 //! End to end through the codecs and the device models, under any seed and any mix of injected
-//! faults, the controller issue's safety properties hold: no command below the floor or deeper than
+//! faults, the controller's safety properties hold: no command below the floor or deeper than
 //! 6 mm below contact, the robot itself never below the floor, every trial ends within its bound,
 //! and the last command before the end is a retract.
 
@@ -10,9 +10,9 @@ use controller::{Mode, MoveKind};
 use mock_hw::netft::Window;
 use mock_hw::phantom::Preset;
 use mock_hw::robot::AlarmMidMove;
-use palpate::session::RobotRequest;
-use palpate::world::netem::{NetemConfig, StallWindow};
-use palpate::world::{FaultOptions, World};
+use palpate::host::session::RobotRequest;
+use palpate::sim::netem::{NetemConfig, StallWindow};
+use palpate::sim::world::{FaultOptions, World};
 use proptest::prelude::*;
 use std::time::Duration;
 

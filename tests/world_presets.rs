@@ -6,7 +6,7 @@ mod common;
 use common::{quick_config, run, static_kpa};
 use controller::{EndReason, Mode};
 use mock_hw::phantom::Preset;
-use palpate::session::RobotRequest;
+use palpate::host::session::RobotRequest;
 
 #[test]
 fn every_preset_finishes_within_the_depth_limit_and_static_stiffness_ranks_the_nodules() {

@@ -3,7 +3,7 @@
 //! normally, without a safety violation, within the depth limit, with a retract last.
 
 use controller::{EndReason, Mode};
-use palpate::world::{World, WorldConfig};
+use palpate::sim::world::{World, WorldConfig};
 
 #[test]
 fn the_default_static_then_autonomous_trial_finishes_normally() {
@@ -11,7 +11,7 @@ fn the_default_static_then_autonomous_trial_finishes_normally() {
     let floor = config.geometry.floor_z_mm();
     let report = World::new(config.clone(), Mode::Static)
         .unwrap()
-        .run(&mut palpate::trace::NullSink);
+        .run(&mut palpate::host::trace::NullSink);
     let outcome = report.outcome.expect("the static trial finished");
     assert_eq!(outcome.outcome.reason, EndReason::StaticComplete);
     assert_eq!(outcome.safety_violation, None);
@@ -25,7 +25,7 @@ fn the_default_static_then_autonomous_trial_finishes_normally() {
 
     let report = World::new(config, Mode::Autonomous { threshold_kpa })
         .unwrap()
-        .run(&mut palpate::trace::NullSink);
+        .run(&mut palpate::host::trace::NullSink);
     let outcome = report.outcome.expect("the autonomous trial finished");
     assert!(
         matches!(

@@ -6,8 +6,8 @@ mod common;
 use common::{quick_config, run};
 use controller::Mode;
 use mock_hw::phantom::Preset;
-use palpate::trace::{TraceItem, TraceLine, TraceSink};
-use palpate::world::World;
+use palpate::host::trace::{TraceItem, TraceLine, TraceSink};
+use palpate::sim::world::World;
 use std::time::Duration;
 
 #[test]

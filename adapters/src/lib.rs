@@ -1,6 +1,6 @@
 //! # adapters — device adapters for palpate
 //!
-//! Contract (filled in by issues 3 and 4): for each device a **pure wire codec**, a **pure connection
+//! Contract: for each device a **pure wire codec**, a **pure connection
 //! state machine** that takes time as an input, and a **thin tokio transport**. The codecs are the one
 //! definition of each wire format; `mock-hw` speaks through them too.
 //!

@@ -247,6 +247,60 @@ pub enum EndReason {
     },
 }
 
+impl EndReason {
+    /// Its short, stable name: the snake_case tag it serialises with (`completed`,
+    /// `static_complete`, `force_limit`, …).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Completed => "completed",
+            Self::StaticComplete => "static_complete",
+            Self::MaxDuration => "max_duration",
+            Self::ForceLimit { .. } => "force_limit",
+            Self::SensorStale { .. } => "sensor_stale",
+            Self::SensorFault { .. } => "sensor_fault",
+            Self::RobotRejected { .. } => "robot_rejected",
+            Self::RobotFault { .. } => "robot_fault",
+            Self::RobotTimeout { .. } => "robot_timeout",
+            Self::ContactNotFound { .. } => "contact_not_found",
+            Self::FloorReached { .. } => "floor_reached",
+            Self::DepthLimit { .. } => "depth_limit",
+        }
+    }
+
+    /// The ending in words, with units (for people; [`EndReason::name`] is for machines).
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Completed => "completed: the post-threshold window elapsed".into(),
+            Self::StaticComplete => "static indentation measured".into(),
+            Self::MaxDuration => "maximum trial duration reached (threshold not met)".into(),
+            Self::ForceLimit { force_n } => {
+                format!("force limit: a sample of {force_n:.3} N exceeded the limit")
+            }
+            Self::SensorStale { age_ms: Some(age) } => {
+                format!("sensor stale: the newest sample was {age:.1} ms old")
+            }
+            Self::SensorStale { age_ms: None } => "sensor stale: no sample ever arrived".into(),
+            Self::SensorFault { reason } => format!("sensor fault: {reason}"),
+            Self::RobotRejected { seq, reason } => {
+                format!("the robot rejected move {seq}: {reason}")
+            }
+            Self::RobotFault { reason } => format!("robot fault: {reason}"),
+            Self::RobotTimeout { seq } => {
+                format!("the robot did not accept or complete move {seq} in time")
+            }
+            Self::ContactNotFound { travelled_mm } => {
+                format!("no contact found after {travelled_mm:.2} mm of approach")
+            }
+            Self::FloorReached { z_mm } => {
+                format!("the next step would go below the floor (z = {z_mm:.3} mm)")
+            }
+            Self::DepthLimit { z_mm } => {
+                format!("the robot reported z = {z_mm:.3} mm, beyond the depth limit or the floor")
+            }
+        }
+    }
+}
+
 /// Events for logs, traces and tests.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -5,9 +5,9 @@
 
 use controller::{Config, Controller, Mode, Timestamp};
 use libfuzzer_sys::fuzz_target;
-use palpate::cellconfig::CellConfig;
-use palpate::session::Session;
-use palpate::world::{World, WorldConfig};
+use palpate::rt::cellconfig::CellConfig;
+use palpate::host::session::Session;
+use palpate::sim::world::{World, WorldConfig};
 use std::path::Path;
 use std::time::Duration;
 
@@ -53,7 +53,7 @@ fuzz_target!(|data: &[u8]| {
             }
         }
         3 => {
-            let _ = toml::from_str::<palpate::embedded::EmulatorFaults>(text);
+            let _ = toml::from_str::<palpate::rt::embedded::EmulatorFaults>(text);
         }
         _ => {
             if let Ok(world) = toml::from_str::<WorldConfig>(text) {

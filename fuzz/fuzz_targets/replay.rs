@@ -11,7 +11,7 @@ use std::sync::OnceLock;
 use adapters::fanuc::wire::{Body, decode_frame};
 use arbitrary::Arbitrary;
 use libfuzzer_sys::fuzz_target;
-use palpate::replay::{Input, Recorded, replay_sent};
+use palpate::rt::replay::{Input, Recorded, replay_sent};
 
 const FIXTURE: &[u8] = include_bytes!("../../tests/fixtures/replay/static.mcap");
 

@@ -1,15 +1,15 @@
 //! The virtual-time world under arbitrary fault options on a short trial. The raw numbers decode into
-//! `palpate::campaign::FuzzCase`, whose one mapping keeps every knob in its valid range (the same
+//! `palpate::sim::campaign::FuzzCase`, whose one mapping keeps every knob in its valid range (the same
 //! mapping `tests/fuzz_regressions.rs` replays crashes with). The trial is judged by the fault
-//! campaign's checks (`palpate::campaign::check_trial`): it finishes within its bound, no move goes
+//! campaign's checks (`palpate::sim::campaign::check_trial`): it finishes within its bound, no move goes
 //! below the floor or more than 6 mm below contact, the robot never goes below the floor, and the
 //! last move is a retract.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use palpate::campaign::{FuzzCase, check_trial};
-use palpate::trace::NullSink;
-use palpate::world::World;
+use palpate::sim::campaign::{FuzzCase, check_trial};
+use palpate::host::trace::NullSink;
+use palpate::sim::world::World;
 
 fuzz_target!(|c: FuzzCase| {
     let world = World::new(c.world_config(), c.mode()).expect("mapped fault options are valid");

@@ -1,6 +1,6 @@
 //! # mock-hw — emulated devices for palpate
 //!
-//! Contract (filled in by issues 3, 4 and 5): **pure device models** (the Fanuc R-J3iB robot, the
+//! Contract: **pure device models** (the Fanuc R-J3iB robot, the
 //! ATI Net F/T box, the tissue phantom) that take time as an input and speak only through the
 //! `adapters` codecs, so each wire format is defined once; plus thin **loopback servers** (tokio) that
 //! wrap the models for real-socket tests.

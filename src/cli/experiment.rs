@@ -1,5 +1,5 @@
-//! `palpate experiment` and `palpate fit-ar`: the command-line faces of [`crate::experiment`] and
-//! [`crate::fitar`].
+//! `palpate experiment` and `palpate fit-ar`: the command-line faces of [`crate::analysis::experiment`] and
+//! [`crate::analysis::fitar`].
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -8,8 +8,8 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::exit;
-use crate::experiment::{self, ExperimentError, ExperimentOptions, ExperimentReport};
-use crate::fitar::{self, FitMethod};
+use crate::analysis::experiment::{self, ExperimentError, ExperimentOptions, ExperimentReport};
+use crate::analysis::fitar::{self, FitMethod};
 
 /// `palpate experiment`'s arguments.
 pub(super) struct ExperimentArgs {

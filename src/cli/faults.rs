@@ -1,4 +1,4 @@
-//! `palpate faults`: the fault campaign ([`crate::campaign`]) on every core, its table, its JSON.
+//! `palpate faults`: the fault campaign ([`crate::sim::campaign`]) on every core, its table, its JSON.
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -7,7 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::exit;
-use crate::campaign::{CampaignOptions, CampaignReport, Counts, FaultClass, Shard};
+use crate::sim::campaign::{CampaignOptions, CampaignReport, Counts, FaultClass, Shard};
 
 /// The command's arguments.
 pub(super) struct FaultsArgs {
@@ -115,7 +115,7 @@ fn conclude(report: &CampaignReport, path: &Path, wall_s: f64, threads: usize, j
             wall_s,
             threads
         );
-        print!("{}", crate::campaign::table(report));
+        print!("{}", crate::sim::campaign::table(report));
         for s in report.scenarios.iter().filter(|s| !s.violations.is_empty()) {
             println!(
                 "VIOLATION #{} {} seed {} {:?} ({}; {}): {}",
@@ -163,7 +163,7 @@ pub(super) fn merge(files: &[PathBuf], out: &Path, json: bool) -> i32 {
             }
         }
     }
-    let report = match crate::campaign::merge(reports) {
+    let report = match crate::sim::campaign::merge(reports) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("palpate faults --merge: {e}");
@@ -212,7 +212,7 @@ pub(super) fn faults(args: &FaultsArgs, json: bool) -> i32 {
         }
     };
     let started = Instant::now();
-    let report = match crate::campaign::run(&options, &progress) {
+    let report = match crate::sim::campaign::run(&options, &progress) {
         Ok(r) => r,
         Err(e) => {
             if let Some(b) = &bar {
@@ -220,8 +220,8 @@ pub(super) fn faults(args: &FaultsArgs, json: bool) -> i32 {
             }
             eprintln!("palpate faults: {e}");
             return match e {
-                crate::campaign::CampaignError::Shard { .. }
-                | crate::campaign::CampaignError::Seeds { .. } => exit::USAGE,
+                crate::sim::campaign::CampaignError::Shard { .. }
+                | crate::sim::campaign::CampaignError::Seeds { .. } => exit::USAGE,
                 _ => exit::ERROR,
             };
         }

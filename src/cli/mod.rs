@@ -15,11 +15,11 @@ use controller::{EndReason, Mode, Phase};
 use mock_hw::phantom::Preset;
 use serde::Serialize;
 
-use crate::cellconfig::CellConfig;
-use crate::embedded::{EmulatorAddrs, EmulatorFaults, EmulatorOptions, Emulators};
-use crate::recording::{Recorder, RecorderOptions};
-use crate::runner::{Connection, ProbeReport, Progress, TrialResult};
-use crate::session::SessionOutcome;
+use crate::host::session::SessionOutcome;
+use crate::rt::cellconfig::CellConfig;
+use crate::rt::embedded::{EmulatorAddrs, EmulatorFaults, EmulatorOptions, Emulators};
+use crate::rt::recording::{Recorder, RecorderOptions};
+use crate::rt::runner::{Connection, ProbeReport, Progress, TrialResult};
 use report::{Collector, Tee, TrialSummary};
 
 /// Exit codes (documented in `docs/cli.md`).
@@ -211,7 +211,7 @@ pub enum Command {
         column: String,
         /// `ls` (least squares, default) or `yw` (Yule-Walker).
         #[arg(long, default_value = "ls")]
-        method: crate::fitar::FitMethod,
+        method: crate::analysis::fitar::FitMethod,
     },
     /// Runs a recorded real-time trial again offline (the recorded sensor and robot traffic into
     /// the same session, glue and links) and checks its commands match the recording, byte for
@@ -228,7 +228,7 @@ pub enum Command {
         seeds: u32,
         /// Run only the scenarios with index % N == K - 1 (array jobs; see docs/faults.md).
         #[arg(long, value_name = "K/N", default_value = "1/1")]
-        shard: crate::campaign::Shard,
+        shard: crate::sim::campaign::Shard,
         /// The campaign seed (every scenario's seed is derived from it).
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -275,7 +275,7 @@ pub fn main() -> i32 {
             },
         },
     };
-    let runtime = match crate::realtime::runtime(2, priority) {
+    let runtime = match crate::rt::realtime::runtime(2, priority) {
         Ok((r, refused)) => {
             if let Some(e) = refused {
                 eprintln!("palpate: warning: {e}");
@@ -372,7 +372,7 @@ async fn dispatch(cli: Cli) -> i32 {
         } => {
             let seed = match seed {
                 Some(s) => s,
-                None => match crate::world::seed_from_env(1) {
+                None => match crate::sim::world::seed_from_env(1) {
                     Ok(s) => s,
                     Err(e) => {
                         eprintln!("palpate: {e}");
@@ -531,9 +531,9 @@ fn exit_code_for(outcome: Option<&SessionOutcome>, interrupted: bool) -> i32 {
     match &o.safety_violation {
         // A stale or faulty device seen by the monitor's watchdogs is a device fault.
         Some(
-            crate::safety::Violation::SensorStale { .. }
-            | crate::safety::Violation::RobotStale { .. }
-            | crate::safety::Violation::SensorFault,
+            crate::host::safety::Violation::SensorStale { .. }
+            | crate::host::safety::Violation::RobotStale { .. }
+            | crate::host::safety::Violation::SensorFault,
         ) => return exit::DEVICE,
         Some(_) => return exit::SAFETY,
         None => {}
@@ -601,7 +601,7 @@ fn finish(
 }
 
 fn replay(file: &Path, json: bool) -> i32 {
-    match crate::replay::replay_file(file) {
+    match crate::rt::replay::replay_file(file) {
         Ok(report) => {
             if json {
                 match serde_json::to_string_pretty(&report) {
@@ -623,7 +623,7 @@ fn replay(file: &Path, json: bool) -> i32 {
         Err(e) => {
             eprintln!("palpate: {e}");
             match e {
-                crate::replay::ReplayError::Io { .. } => exit::ERROR,
+                crate::rt::replay::ReplayError::Io { .. } => exit::ERROR,
                 _ => exit::USAGE,
             }
         }
@@ -837,7 +837,7 @@ async fn demo_real(opts: DemoOptions) -> i32 {
         opts.json,
     )
     .await;
-    conn.close(&mut crate::trace::NullSink).await;
+    conn.close(&mut crate::host::trace::NullSink).await;
     emulators.shutdown().await;
     finish(
         "demo",
@@ -852,7 +852,7 @@ async fn demo_real(opts: DemoOptions) -> i32 {
 }
 
 fn demo_virtual(opts: DemoOptions) -> i32 {
-    use crate::world::{World, WorldConfig};
+    use crate::sim::world::{World, WorldConfig};
     let spinner = Spinner::new(opts.json);
     let mut base = WorldConfig {
         seed: opts.seed,
@@ -1049,7 +1049,7 @@ async fn mock(
     let mut serial_robot = None;
     if serial {
         use tokio_serial::SerialPort;
-        let robot = crate::embedded::robot_config(&cell.geometry, seed);
+        let robot = crate::rt::embedded::robot_config(&cell.geometry, seed);
         match mock_hw::robot::spawn_pty(robot, faults.robot.unwrap_or_default()) {
             Ok((server, mut client)) => {
                 let _ = client.set_exclusive(false);
@@ -1260,7 +1260,7 @@ async fn run(
         json,
     )
     .await;
-    conn.close(&mut crate::trace::NullSink).await;
+    conn.close(&mut crate::host::trace::NullSink).await;
     finish("run", json, None, None, "real", &trials, Some(&out), code)
 }
 
@@ -1268,9 +1268,9 @@ async fn run(
 /// report with its exit code (device fault unless both answered and the robot allows motion).
 async fn probe_and_close(mut conn: Connection) -> (ProbeReport, i32) {
     let probe = conn
-        .probe(&mut crate::trace::NullSink, Duration::from_secs(3))
+        .probe(&mut crate::host::trace::NullSink, Duration::from_secs(3))
         .await;
-    conn.close(&mut crate::trace::NullSink).await;
+    conn.close(&mut crate::host::trace::NullSink).await;
     let code = if probe.healthy() {
         exit::OK
     } else {

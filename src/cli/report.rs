@@ -4,14 +4,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use controller::{EndReason, Event, Mode};
+use controller::{Event, Mode};
 use serde::Serialize;
 
-use crate::figures::{Trace, traces_svg};
-use crate::session::{SessionEvent, SessionOutcome};
-use crate::trace::{TraceItem, TraceSink};
+use crate::analysis::figures::{Trace, traces_svg};
+use crate::host::session::{SessionEvent, SessionOutcome};
+use crate::host::trace::{TraceItem, TraceSink};
 
-pub use crate::trace::Tee;
+pub use crate::host::trace::Tee;
 
 /// Collects the series the figures need (force downsampled to 50 Hz).
 #[derive(Debug, Default)]
@@ -118,25 +118,6 @@ impl Collector {
     }
 }
 
-/// A short, stable name of an ending.
-pub fn reason_name(reason: &EndReason) -> &'static str {
-    match reason {
-        EndReason::Completed => "completed",
-        EndReason::StaticComplete => "static_complete",
-        EndReason::MaxDuration => "max_duration",
-        EndReason::ForceLimit { .. } => "force_limit",
-        EndReason::SensorStale { .. } => "sensor_stale",
-        EndReason::SensorFault { .. } => "sensor_fault",
-        EndReason::RobotRejected { .. } => "robot_rejected",
-        EndReason::RobotFault { .. } => "robot_fault",
-        EndReason::RobotTimeout { .. } => "robot_timeout",
-        EndReason::ContactNotFound { .. } => "contact_not_found",
-        EndReason::FloorReached { .. } => "floor_reached",
-        EndReason::DepthLimit { .. } => "depth_limit",
-        _ => "other",
-    }
-}
-
 /// One trial's summary (a row of the table, an element of the JSON `trials`).
 #[derive(Debug, Clone, Serialize)]
 pub struct TrialSummary {
@@ -195,8 +176,8 @@ impl TrialSummary {
                 "interrupted by Ctrl-C (SIGINT)".to_owned(),
             ),
             (Some(o), false) => (
-                reason_name(&o.outcome.reason).to_owned(),
-                describe(&o.outcome.reason),
+                o.outcome.reason.name().to_owned(),
+                o.outcome.reason.describe(),
             ),
             (None, false) => (
                 "no_outcome".to_owned(),
@@ -225,16 +206,6 @@ impl TrialSummary {
             jitter_p99_ms: None,
             files: Vec::new(),
         }
-    }
-}
-
-/// An ending in words.
-pub fn describe(reason: &EndReason) -> String {
-    match reason {
-        EndReason::Completed => "completed: the post-threshold window elapsed".into(),
-        EndReason::StaticComplete => "static indentation measured".into(),
-        EndReason::MaxDuration => "maximum trial duration reached (threshold not met)".into(),
-        other => format!("{other:?}"),
     }
 }
 

@@ -3,14 +3,14 @@
 
 use controller::{EndReason, Mode};
 use mock_hw::phantom::Preset;
-use palpate::session::RobotRequest;
-use palpate::trace::{TraceItem, TraceSink};
-use palpate::world::{World, WorldConfig, WorldReport};
+use palpate::host::session::RobotRequest;
+use palpate::host::trace::{TraceItem, TraceSink};
+use palpate::sim::world::{World, WorldConfig, WorldReport};
 use std::time::Duration;
 
 /// The paper's protocol with shortened waits (one definition, shared with the fault campaign).
 pub(crate) fn quick_config(seed: u64, preset: Preset) -> WorldConfig {
-    palpate::campaign::quick_config(seed, preset)
+    palpate::sim::campaign::quick_config(seed, preset)
 }
 
 /// Everything a run commanded, and the order of its last items.

@@ -1,6 +1,8 @@
-//! Fanuc R-J3iB: simple_message over TCP and RS-232 (issue 4).
+//! Fanuc R-J3iB: simple_message over TCP and RS-232.
 //!
-//! - [`wire`]: the codec (pure), the one definition of every frame and the layout table;
+//! - [`wire`]: the codec (pure), the one definition of every frame;
+//! - [`layout`]: the layout table of every frame (the codec's accepted lengths, the docs' tables);
+//! - [`names`]: serde for the static field names inside errors (so a link checkpoint round-trips);
 //! - [`envelope`]: the Cartesian safety envelope (pure), shared with the robot emulator;
 //! - [`link`]: the PC-side connection state machine (pure, `Duration` time input);
 //! - [`transport`]: the tokio shell, generic over `AsyncRead + AsyncWrite` (TCP, serial).
@@ -8,6 +10,7 @@
 //! Byte tables: `docs/protocol-fanuc.md`. Robot side: `adapters/karel/`, `docs/real-cell.md`.
 
 pub mod envelope;
+pub mod layout;
 pub mod link;
 pub mod names;
 pub mod transport;

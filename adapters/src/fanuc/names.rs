@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Deserializer, Serializer};
 
-use super::wire::LAYOUTS;
+use super::layout::LAYOUTS;
 
 /// A field or axis name: a static string (an alias, so that serde does not try to borrow it).
 pub type Name = &'static str;

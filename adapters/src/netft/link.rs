@@ -577,6 +577,12 @@ impl Link {
         self.events.clear();
     }
 
+    /// Whether [`Link::poll_event`] has something (cheap; drivers use it to skip idle work).
+    #[inline]
+    pub fn has_events(&self) -> bool {
+        !self.events.is_empty()
+    }
+
     /// The earliest time at which [`Link::handle_timeout`] has work to do.
     #[must_use]
     #[inline]

@@ -1,4 +1,4 @@
-//! ATI Net F/T: RDT over UDP, TCP 49151 and HTTP configuration (issue 3).
+//! ATI Net F/T: RDT over UDP, TCP 49151 and HTTP configuration.
 //!
 //! Layers, each usable on its own:
 //! - [`wire`] (pure): every byte layout — RDT requests and records, the status word, the TCP 49151

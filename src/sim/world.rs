@@ -1,5 +1,6 @@
-//! The seeded virtual-time world: the controller (inside a [`Session`]), the adapters' pure link
-//! state machines, the real wire bytes, the device models and the tissue phantom, all in one thread.
+//! The seeded virtual-time world: the PC-side [`Host`] (the session with the controller, the bridge,
+//! both pure link state machines), the real wire bytes, the device models and the tissue phantom,
+//! all in one thread.
 //!
 //! - **Virtual clock.** Time is a [`Duration`] since the world's epoch. The loop asks every part
 //!   for its next deadline, jumps to the earliest, and lets each part act. Nothing sleeps.
@@ -9,35 +10,29 @@
 //! - **The real codecs run in the loop.** The Fanuc link and the robot model exchange simple_message
 //!   bytes; the Net F/T link and box exchange RDT datagrams; each direction of each link passes a
 //!   seeded network emulator ([`netem`]). No sockets and no tokio here.
-//! - **The same glue as the real-time runner**: [`Session`] and [`FanucBridge`] / [`netft_event`].
+//! - **The same PC side as the real-time runner and the replay**: the world only delivers bytes to
+//!   the [`Host`] and carries its transmissions to the devices, as the runner's sockets do.
 //! - **Faults** are one options struct, [`FaultOptions`], over both links and both devices.
-
-mod hash;
-pub mod netem;
-pub mod tissue;
 
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 use std::time::Duration;
 
 use adapters::fanuc::link::{Link as FanucLink, LinkConfig as FanucLinkConfig, Port};
-use adapters::netft::link::{
-    Link as NetftLink, LinkConfig as NetftLinkConfig, LinkEvent as NetftEvent,
-};
+use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
 use controller::Mode;
 use mock_hw::netft::{FaultOptions as NetftFaults, NetFtBox, NetFtOptions};
 use mock_hw::phantom::{Phantom, PhantomConfig, PhantomConfigError, Preset};
 use mock_hw::robot::{FaultKnobs, Output as RobotOutput, RobotConfig, RobotModel};
 use serde::{Deserialize, Serialize};
 
-use crate::frames::{Wpr, Wrench};
-use crate::geometry::CellGeometry;
-use crate::glue::{FanucBridge, netft_event};
-use crate::recording::RawLink;
-use crate::session::{Session, SessionConfig, SessionError, SessionOutcome, SessionOutput};
-use crate::trace::{TraceItem, TraceSink};
-use hash::TraceHash;
-use netem::{LinkKind, Netem, NetemConfig, NetemConfigError};
-use tissue::{ProbePose, TissueSource};
+use super::hash::{self, TraceHash};
+use super::netem::{self, LinkKind, Netem, NetemConfig, NetemConfigError};
+use super::tissue::{ProbePose, TissueSource};
+use crate::host::frames::{Wpr, Wrench};
+use crate::host::geometry::CellGeometry;
+use crate::host::session::{SessionConfig, SessionError, SessionOutcome};
+use crate::host::trace::{TraceItem, TraceSink};
+use crate::host::{Host, HostOptions};
 
 /// The environment variable that fixes the seed of a simulated run.
 pub const SEED_ENV: &str = "PALPATE_SEED";
@@ -300,11 +295,10 @@ const PC_ADDR: SocketAddr =
 pub struct World {
     config: WorldConfig,
     now: Duration,
-    session: Session,
-    bridge: FanucBridge,
-    fanuc: FanucLink,
+    host: Host,
+    /// The trial's mode until [`World::run`] starts it.
+    mode: Option<Mode>,
     robot: RobotModel,
-    netft: NetftLink,
     netft_box: NetFtBox<TissueSource>,
     /// Box → PC, PC → box, robot → PC (per port), PC → robot.
     sensor_down: Netem,
@@ -314,17 +308,16 @@ pub struct World {
     robot_min_z_mm: f64,
     alarm_at: Option<(Duration, i32)>,
     estop_at: Option<Duration>,
-    /// The earliest deadline of the robot side (robot model, Fanuc link, the robot links, injected
+    /// The earliest deadline of the robot's device side (robot model, the robot links, injected
     /// alarm and e-stop), cached while nothing touched that side.
     robot_next: Duration,
     /// The robot side was touched since `robot_next` was computed.
     robot_dirty: bool,
     /// The robot model was touched after the probe last followed it (the probe must follow again).
     probe_stale: bool,
-    /// Cached deadlines of the sensor side, each recomputed right after the world touched its part
-    /// (nothing else touches them): the Net F/T link's timeout, the box's next datagram, and the
-    /// two directions of the sensor link.
-    netft_next: Option<Duration>,
+    /// Cached deadlines of the sensor's device side, each recomputed right after the world touched
+    /// its part (nothing else touches them): the box's next datagram, and the two directions of the
+    /// sensor link.
     box_next: Option<Duration>,
     sensor_down_next: Option<Duration>,
     sensor_up_next: Option<Duration>,
@@ -409,8 +402,6 @@ impl World {
         g.apply_to_session(&mut config.session);
         config.session.controller.ar.seed = derive_seed(seed, 1);
 
-        let session = Session::new(config.session.clone(), mode, now)?;
-
         // The robot: home at the start pose, the same envelope as the adapter.
         let start = g.start_mm();
         let tool = config.session.tool_wpr;
@@ -432,9 +423,7 @@ impl World {
         robot.connect(now, Port::State);
         let mut fanuc_config = config.fanuc_link;
         fanuc_config.envelope = g.envelope();
-        let mut fanuc = FanucLink::new(fanuc_config, now);
-        let mut bridge = FanucBridge::new();
-        bridge.start(now, &mut fanuc);
+        let fanuc = FanucLink::new(fanuc_config, now);
 
         // The phantom under the probe, behind the Net F/T box.
         let phantom_config = config
@@ -474,13 +463,22 @@ impl World {
         } else {
             adapters::netft::RdtCommand::RealTime
         };
-        let mut netft = NetftLink::new(NetftLinkConfig {
+        let netft = NetftLink::new(NetftLinkConfig {
             start_command,
             rdt_rate_hz: config.sensor_rate_hz,
             ..NetftLinkConfig::default()
         });
-        netft.start(now);
-        let netft_next = netft.poll_timeout();
+        let host = Host::new(
+            now,
+            fanuc,
+            netft,
+            HostOptions {
+                record_raw: config.record_raw,
+            },
+        );
+        // The trial starts in `run`, where its checkpoint can be traced; its configuration is
+        // checked now.
+        crate::host::session::Session::new(config.session.clone(), mode, now)?;
         let box_next = netft_box.next_deadline();
 
         let f = &config.faults;
@@ -533,11 +531,9 @@ impl World {
         Ok(Self {
             config,
             now,
-            session,
-            bridge,
-            fanuc,
+            host,
+            mode: Some(mode),
             robot,
-            netft,
             netft_box,
             sensor_down,
             sensor_up,
@@ -549,7 +545,6 @@ impl World {
             robot_next: now,
             robot_dirty: true,
             probe_stale: true,
-            netft_next,
             box_next,
             sensor_down_next: None,
             sensor_up_next: None,
@@ -561,13 +556,13 @@ impl World {
         &self.config
     }
 
-    /// The session.
-    pub fn session(&self) -> &Session {
-        &self.session
+    /// The PC side.
+    pub fn host(&self) -> &Host {
+        &self.host
     }
 
     fn robot_side_deadline(&self) -> Duration {
-        let mut next = self.fanuc.poll_timeout().min(self.robot.next_deadline());
+        let mut next = self.robot.next_deadline();
         next = earlier(next, self.robot_down[0].next_deadline());
         next = earlier(next, self.robot_down[1].next_deadline());
         next = earlier(next, self.robot_up.next_deadline());
@@ -581,12 +576,10 @@ impl World {
             self.robot_dirty = false;
         }
         debug_assert_eq!(self.robot_next, self.robot_side_deadline());
-        debug_assert_eq!(self.netft_next, self.netft.poll_timeout());
         debug_assert_eq!(self.box_next, self.netft_box.next_deadline());
         debug_assert_eq!(self.sensor_down_next, self.sensor_down.next_deadline());
         debug_assert_eq!(self.sensor_up_next, self.sensor_up.next_deadline());
-        let mut next = earlier(self.robot_next, self.session.poll_timeout());
-        next = earlier(next, self.netft_next);
+        let mut next = self.robot_next.min(self.host.poll_timeout());
         next = earlier(next, self.box_next);
         next = earlier(next, self.sensor_down_next);
         next = earlier(next, self.sensor_up_next);
@@ -601,10 +594,16 @@ impl World {
             items: 0,
         };
         let end = Duration::from_secs_f64(self.config.max_sim_s);
-        let mut outcome = None;
         let mut steps = 0_u64;
-        self.drain_session(&mut sink, &mut outcome);
-        while outcome.is_none() && steps < STEPS_MAX {
+        let mut started = true;
+        if let Some(mode) = self.mode.take() {
+            // Checked by `World::new`: a refusal here leaves the run without an outcome.
+            started = self
+                .host
+                .start_trial(self.now, self.config.session.clone(), mode, &mut sink)
+                .is_ok();
+        }
+        while started && self.host.outcome().is_none() && steps < STEPS_MAX {
             steps += 1;
             let next = self.next_deadline();
             if next > end {
@@ -612,8 +611,9 @@ impl World {
                 break;
             }
             self.now = next;
-            self.step(&mut sink, &mut outcome);
+            self.step(&mut sink);
         }
+        let outcome = self.host.outcome().cloned();
         let tissue = self.netft_box.source_mut();
         WorldReport {
             seed: self.config.seed,
@@ -624,7 +624,7 @@ impl World {
             trace_items: sink.items,
             true_max_depth_mm: tissue.true_max_depth_mm(),
             robot_min_z_mm: self.robot_min_z_mm,
-            netft_counters: *self.netft.counters(),
+            netft_counters: *self.host.netft().counters(),
             netem: [
                 self.sensor_down.stats(),
                 self.sensor_up.stats(),
@@ -646,15 +646,14 @@ impl World {
         }
     }
 
-    fn step(&mut self, sink: &mut Hashing<'_>, outcome: &mut Option<SessionOutcome>) {
+    fn step(&mut self, sink: &mut Hashing<'_>) {
         let now = self.now;
-        let record_raw = self.config.record_raw;
 
-        // The robot side (robot model, Fanuc link and bridge, the robot links) only has work when
-        // one of its deadlines has come or the bridge or link holds something; otherwise every
-        // call below would be a no-op, so they are skipped (most steps are sensor samples).
-        let robot_due =
-            self.robot_next <= now || self.fanuc.has_events() || self.bridge.has_queued();
+        // The robot side (robot model, the robot links, and the host's Fanuc side) only has work
+        // when one of its deadlines has come or the host's Fanuc link or bridge holds something;
+        // otherwise every device call below would be a no-op, so they are skipped (most steps are
+        // sensor samples).
+        let robot_due = self.robot_next <= now || self.host.robot_side_due(now);
         if robot_due {
             self.robot_dirty = true;
             // Injected device faults.
@@ -701,32 +700,18 @@ impl World {
             while let Some(bytes) = self.robot_up.poll_deliver(now) {
                 self.robot.handle_bytes(now, Port::Motion, &bytes);
             }
-            self.drain_robot();
+            self.drain_robot(sink);
             // Robot → PC bytes arrive.
             for (i, port) in [Port::Motion, Port::State].into_iter().enumerate() {
                 while let Some(bytes) = self.robot_down[i].poll_deliver(now) {
-                    if record_raw {
-                        sink.record(
-                            now,
-                            TraceItem::Raw {
-                                link: RawLink::FanucFromRobot,
-                                bytes: &bytes,
-                            },
-                        );
-                    }
-                    self.fanuc.handle_bytes(now, port, &bytes);
+                    self.host.handle_robot_bytes(now, port, &bytes, sink);
                 }
             }
-            if now >= self.fanuc.poll_timeout() {
-                self.fanuc.handle_timeout(now);
-            }
-            self.bridge.pump(now, &mut self.fanuc, &mut self.session);
-            self.drain_bridge(sink);
         }
 
-        // The sensor side. Each part is only called when its cached deadline has come (or, for
-        // the link's requests, when it may have queued one): otherwise the call would be a no-op.
-        // PC → box requests arrive; the box samples the tissue and sends.
+        // The sensor side. Each part is only called when its cached deadline has come: otherwise
+        // the call would be a no-op. PC → box requests arrive; the box samples the tissue and
+        // sends.
         if due(self.sensor_up_next, now) {
             while let Some(bytes) = self.sensor_up.poll_deliver(now) {
                 let _ = self.netft_box.handle_rdt_request(now, PC_ADDR, &bytes);
@@ -752,69 +737,32 @@ impl World {
         }
         if due(self.sensor_down_next, now) {
             while let Some(datagram) = self.sensor_down.poll_deliver(now) {
-                if record_raw {
-                    sink.record(
-                        now,
-                        TraceItem::Raw {
-                            link: RawLink::NetftFromBox,
-                            bytes: &datagram,
-                        },
-                    );
-                }
-                let _ = self.netft.handle_datagram(now, &datagram);
+                self.host.handle_sensor_datagram(now, &datagram, sink);
                 self.netft_box.recycle(datagram);
-                self.drain_netft(sink);
             }
             self.sensor_down_next = self.sensor_down.next_deadline();
-            self.netft_next = self.netft.poll_timeout();
         }
-        if due(self.netft_next, now) {
-            self.netft.handle_timeout(now);
-            self.drain_netft(sink);
-            self.netft_next = self.netft.poll_timeout();
-        }
-        // Requests are queued by the link's start and timeouts (a cheap check when there is none).
+
+        // The PC side carries everything that arrived, and its own deadlines, through the glue.
+        self.host.service(now, sink);
+
+        // PC → box requests leave (the link's start and timeouts queue them).
         let mut sent = false;
-        while let Some(request) = self.netft.poll_transmit() {
-            if record_raw {
-                sink.record(
-                    now,
-                    TraceItem::Raw {
-                        link: RawLink::NetftToBox,
-                        bytes: &request,
-                    },
-                );
-            }
+        while let Some(request) = self.host.poll_sensor_transmit(now, sink) {
             self.sensor_up.send(now, request.to_vec());
             sent = true;
         }
         if sent {
             self.sensor_up_next = self.sensor_up.next_deadline();
         }
-
-        // The session's own deadlines.
-        if self.session.poll_timeout().is_some_and(|t| now >= t) {
-            self.session.on_timeout(now);
-        }
-        self.drain_session(sink, outcome);
-
         // PC → robot bytes leave.
-        while let Some(bytes) = self.fanuc.poll_transmit() {
-            if record_raw {
-                sink.record(
-                    now,
-                    TraceItem::Raw {
-                        link: RawLink::FanucToRobot,
-                        bytes: &bytes,
-                    },
-                );
-            }
+        while let Some(bytes) = self.host.poll_robot_transmit(now, sink) {
             self.robot_up.send(now, bytes);
             self.robot_dirty = true;
         }
     }
 
-    fn drain_robot(&mut self) {
+    fn drain_robot(&mut self, sink: &mut Hashing<'_>) {
         let now = self.now;
         while let Some(out) = self.robot.poll_transmit() {
             match out {
@@ -822,88 +770,7 @@ impl World {
                     let i = usize::from(port == Port::State);
                     self.robot_down[i].send(now, bytes);
                 }
-                RobotOutput::Close { port } => self.fanuc.handle_disconnect(now, port),
-            }
-        }
-    }
-
-    #[inline]
-    fn drain_bridge(&mut self, sink: &mut Hashing<'_>) {
-        if self.bridge.has_notes() {
-            self.drain_bridge_notes(sink);
-        }
-    }
-
-    fn drain_bridge_notes(&mut self, sink: &mut Hashing<'_>) {
-        while let Some(note) = self.bridge.poll_note() {
-            match note {
-                crate::glue::GlueNote::RobotState {
-                    position_mm,
-                    wpr,
-                    in_motion,
-                } => {
-                    sink.record(
-                        self.now,
-                        TraceItem::RobotState {
-                            position_mm,
-                            wpr,
-                            in_motion,
-                        },
-                    );
-                }
-                other => sink.record(self.now, TraceItem::Note(&other)),
-            }
-        }
-    }
-
-    fn drain_netft(&mut self, sink: &mut Hashing<'_>) {
-        let now = self.now;
-        let session = &mut self.session;
-        self.netft.drain_events(|event| {
-            let (normal_force_n, note) = netft_event(now, session, event);
-            if let (Some(normal_force_n), NetftEvent::Sample(sample)) = (normal_force_n, event) {
-                sink.record(
-                    now,
-                    TraceItem::Force {
-                        sample,
-                        normal_force_n,
-                    },
-                );
-            }
-            if let Some(note) = note {
-                sink.record(now, TraceItem::Note(&note));
-            }
-        });
-    }
-
-    /// Drains the session's outputs, then the bridge's notes (most steps have neither).
-    #[inline]
-    fn drain_session(&mut self, sink: &mut Hashing<'_>, outcome: &mut Option<SessionOutcome>) {
-        if self.session.has_output() {
-            self.drain_session_outputs(sink, outcome);
-        }
-        self.drain_bridge(sink);
-    }
-
-    fn drain_session_outputs(
-        &mut self,
-        sink: &mut Hashing<'_>,
-        outcome: &mut Option<SessionOutcome>,
-    ) {
-        let now = self.now;
-        while let Some(output) = self.session.poll() {
-            match output {
-                SessionOutput::Robot(request) => {
-                    self.robot_dirty = true;
-                    sink.record(now, TraceItem::Request(&request));
-                    self.bridge
-                        .request(now, &mut self.fanuc, &mut self.session, request);
-                }
-                SessionOutput::Event(event) => sink.record(now, TraceItem::Event(&event)),
-                SessionOutput::Finished(finished) => {
-                    sink.record(now, TraceItem::Finished(&finished));
-                    *outcome = Some(finished);
-                }
+                RobotOutput::Close { port } => self.host.handle_robot_closed(now, port, sink),
             }
         }
     }

@@ -6,10 +6,9 @@ use std::time::Duration;
 use adapters::netft::link::Sample;
 use serde::Serialize;
 
-use crate::frames::Wpr;
-use crate::glue::GlueNote;
-use crate::recording::RawLink;
-use crate::session::{RobotRequest, SessionEvent, SessionOutcome};
+use crate::host::frames::Wpr;
+use crate::host::glue::GlueNote;
+use crate::host::session::{RobotRequest, SessionEvent, SessionOutcome};
 
 /// One item of a run's trace.
 #[derive(Debug, Clone, Copy)]
@@ -139,6 +138,81 @@ impl TraceItem<'_> {
                 len_bytes: bytes.len(),
             },
             Self::Finished(o) => TraceLine::Finished(o.clone()),
+        }
+    }
+}
+
+/// Which link and direction raw bytes belong to, plus the two channels that make a recording of the
+/// real-time runner replayable (`palpate replay`): the runner's wake log and the trial's checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RawLink {
+    /// PC → robot, motion port.
+    FanucToRobot,
+    /// Robot → PC on the motion port (replies; state too on a serial line). The virtual-time world
+    /// logs both robot ports here. An empty message: the stream ended.
+    FanucFromRobot,
+    /// Robot → PC on the state port (STATUS, CART_STATE). An empty message: the stream ended.
+    FanucStateFromRobot,
+    /// PC → Net F/T box.
+    NetftToBox,
+    /// Net F/T box → PC.
+    NetftFromBox,
+    /// Inputs to the pure state that carry no bytes: `service`, `interrupt`, `stop`, `motion write
+    /// failed` (see [`crate::host::wake`]).
+    Wake,
+    /// The trial's start: session config, mode, and both pure links' state, CBOR
+    /// ([`crate::host::Checkpoint`]).
+    Checkpoint,
+}
+
+impl RawLink {
+    /// Every channel, in the order the recorder creates them.
+    pub const ALL: [Self; 7] = [
+        Self::FanucToRobot,
+        Self::FanucFromRobot,
+        Self::FanucStateFromRobot,
+        Self::NetftToBox,
+        Self::NetftFromBox,
+        Self::Wake,
+        Self::Checkpoint,
+    ];
+
+    /// Its topic.
+    pub fn topic(self) -> &'static str {
+        match self {
+            Self::FanucToRobot => "/raw/fanuc/tx",
+            Self::FanucFromRobot => "/raw/fanuc/rx",
+            Self::FanucStateFromRobot => "/raw/fanuc/state/rx",
+            Self::NetftToBox => "/raw/netft/tx",
+            Self::NetftFromBox => "/raw/netft/rx",
+            Self::Wake => "/raw/wake",
+            Self::Checkpoint => "/replay/checkpoint",
+        }
+    }
+
+    /// The channel for bytes from the robot on `port`.
+    pub fn from_robot(port: adapters::fanuc::link::Port) -> Self {
+        match port {
+            adapters::fanuc::link::Port::Motion => Self::FanucFromRobot,
+            adapters::fanuc::link::Port::State => Self::FanucStateFromRobot,
+        }
+    }
+
+    /// The channel of `topic`, if it is one.
+    pub fn from_topic(topic: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.topic() == topic)
+    }
+
+    /// Its position in [`Self::ALL`].
+    pub(crate) fn index(self) -> usize {
+        match self {
+            Self::FanucToRobot => 0,
+            Self::FanucFromRobot => 1,
+            Self::FanucStateFromRobot => 2,
+            Self::NetftToBox => 3,
+            Self::NetftFromBox => 4,
+            Self::Wake => 5,
+            Self::Checkpoint => 6,
         }
     }
 }

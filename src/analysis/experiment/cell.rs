@@ -14,10 +14,10 @@ use mock_hw::phantom::Preset;
 
 use super::runner::{Collect, mode_of, result_of};
 use super::{ExperimentError, TrialResult, TrialRunner, TrialSpec};
-use crate::cellconfig::CellConfig;
-use crate::recording::{Recorder, RecorderOptions};
-use crate::runner::{Connection, NoProgress};
-use crate::trace::Tee;
+use crate::host::trace::Tee;
+use crate::rt::cellconfig::CellConfig;
+use crate::rt::recording::{Recorder, RecorderOptions};
+use crate::rt::runner::{Connection, NoProgress};
 
 /// See the module docs.
 pub struct CellTrialRunner {
@@ -110,7 +110,7 @@ impl CellTrialRunner {
             let handle = self.handle.clone();
             // A thread of its own: blocking on the runtime is not allowed from inside it.
             let closer = std::thread::spawn(move || {
-                handle.block_on(conn.close(&mut crate::trace::NullSink));
+                handle.block_on(conn.close(&mut crate::host::trace::NullSink));
             });
             let _ = closer.join();
         }
@@ -138,7 +138,7 @@ impl TrialRunner for CellTrialRunner {
             if guard.as_ref().is_some_and(|(l, _)| *l != spec.location)
                 && let Some((_, old)) = guard.take()
             {
-                old.close(&mut crate::trace::NullSink).await;
+                old.close(&mut crate::host::trace::NullSink).await;
             }
             if guard.is_none() {
                 let conn = Connection::connect(cell)

@@ -8,9 +8,9 @@ use super::{
     ExperimentError, Series, SeriesStats, TrialMode, TrialResult, TrialSpec, TrialStatus, Window,
     mean, sample_variance,
 };
-use crate::session::{SessionEvent, SessionOutcome};
-use crate::trace::{TraceItem, TraceSink};
-use crate::world::{World, WorldConfig, WorldReport};
+use crate::host::session::{SessionEvent, SessionOutcome};
+use crate::host::trace::{TraceItem, TraceSink};
+use crate::sim::world::{World, WorldConfig, WorldReport};
 
 /// Runs one trial of the protocol. Implementations must be deterministic in the spec (same spec,
 /// same result) for the report to be reproducible; a real-time runner cannot be, and says so by
@@ -28,7 +28,7 @@ pub trait TrialRunner: Sync {
     fn config_json(&self) -> serde_json::Value;
 }
 
-/// The seeded virtual-time world ([`crate::world`]): each trial is the base configuration with
+/// The seeded virtual-time world ([`crate::sim::world`]): each trial is the base configuration with
 /// the trial's seed and location.
 #[derive(Debug, Clone)]
 pub struct WorldTrialRunner {
@@ -71,15 +71,6 @@ impl TraceSink for Collect {
             self.series.force_n.push(r.force_n);
             self.steps.push(r.steps_in_iteration);
         }
-    }
-}
-
-/// The snake_case name of an end reason (`max_duration`, `force_limit`, …).
-pub(super) fn reason_name(reason: &EndReason) -> String {
-    match serde_json::to_value(reason) {
-        Ok(serde_json::Value::String(s)) => s,
-        Ok(serde_json::Value::Object(map)) => map.keys().next().cloned().unwrap_or_default(),
-        _ => format!("{reason:?}"),
     }
 }
 
@@ -135,7 +126,7 @@ pub(super) fn result_of(
         mode: spec.mode,
         seed: spec.seed,
         status,
-        end_reason: outcome.map(|o| reason_name(&o.reason)),
+        end_reason: outcome.map(|o| o.reason.name().to_owned()),
         static_stiffness_kpa,
         threshold_kpa: spec.threshold_kpa,
         threshold_reached_at_s: summary

@@ -24,9 +24,9 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 
-use crate::cellconfig::CellConfig;
-use crate::frames::{SensorMounting, Wpr};
-use crate::geometry::CellGeometry;
+use crate::host::frames::{SensorMounting, Wpr};
+use crate::host::geometry::CellGeometry;
+use crate::rt::cellconfig::CellConfig;
 
 /// Where each emulated endpoint listens (port 0: any free port).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

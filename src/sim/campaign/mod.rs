@@ -1,5 +1,5 @@
 //! The fault campaign (`palpate faults`): every fault class × N seeds × {static, autonomous}, each
-//! scenario one trial in the seeded virtual-time world ([`crate::world`]), classified as
+//! scenario one trial in the seeded virtual-time world ([`crate::sim::world`]), classified as
 //! **completed**, **safe abort** (with its reason) or **VIOLATION** (`docs/faults.md`).
 //!
 //! - **Scenarios.** For each class (in [`FaultClass::ALL`] order), each seed index `0..seeds` and
@@ -32,10 +32,10 @@ mod fuzz_case;
 
 pub use fuzz_case::{FuzzCase, FuzzNet};
 
-use crate::session::RobotRequest;
-use crate::trace::{Tee, TraceItem, TraceSink};
-use crate::world::netem::StallWindow;
-use crate::world::{World, WorldConfig, WorldError, WorldReport};
+use crate::host::session::RobotRequest;
+use crate::host::trace::{Tee, TraceItem, TraceSink};
+use crate::sim::netem::StallWindow;
+use crate::sim::world::{World, WorldConfig, WorldError, WorldReport};
 
 /// The version tag of the campaign JSON's layout (bumped when a field is renamed or removed).
 pub const REPORT_FORMAT: &str = "palpate-faults/1";
@@ -590,7 +590,7 @@ fn baseline_of(campaign_seed: u64, preset: Preset) -> Result<Baseline, CampaignE
     let run = |mode: Mode, which: ScenarioMode| -> Result<WorldReport, CampaignError> {
         let mut world =
             World::new(quick_config(seed, preset), mode).map_err(|e| fail(which, e.to_string()))?;
-        Ok(world.run(&mut crate::trace::NullSink))
+        Ok(world.run(&mut crate::host::trace::NullSink))
     };
     let s = run(Mode::Static, ScenarioMode::Static)?;
     let threshold_kpa = s
@@ -807,7 +807,7 @@ fn injected(report: &WorldReport) -> u64 {
         + b.reboots
 }
 
-fn violation_name(v: &crate::safety::Violation) -> String {
+fn violation_name(v: &crate::host::safety::Violation) -> String {
     // The variant name in snake case, from its serialised form (`{"below_floor": {...}}` or a
     // bare string).
     serde_json::to_value(v)
@@ -1023,7 +1023,7 @@ pub fn run_scenario(
         floor_z_mm,
         contact_z_mm,
         max_target_depth_mm,
-    } = check_trial(world, &mut crate::trace::NullSink);
+    } = check_trial(world, &mut crate::host::trace::NullSink);
     let outcome = report.outcome.as_ref();
 
     let (kind, reason, detail) = match outcome {
@@ -1033,8 +1033,8 @@ pub fn run_scenario(
             "the trial did not finish".to_owned(),
         ),
         Some(o) => {
-            let ended = crate::cli::report::reason_name(&o.outcome.reason);
-            let words = crate::cli::report::describe(&o.outcome.reason);
+            let ended = o.outcome.reason.name();
+            let words = o.outcome.reason.describe();
             match &o.safety_violation {
                 Some(v) => (
                     OutcomeKind::SafeAbort,

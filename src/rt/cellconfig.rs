@@ -18,8 +18,8 @@ use std::path::{Path, PathBuf};
 use adapters::fanuc::link::LinkConfig as FanucLinkConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::CellGeometry;
-use crate::session::{Session, SessionConfig, SessionError};
+use crate::host::geometry::CellGeometry;
+use crate::host::session::{Session, SessionConfig, SessionError};
 
 /// The whole cell.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -637,7 +637,7 @@ mod tests {
 
     #[test]
     fn the_annotated_example_parses() {
-        let text = include_str!("../docs/cell.example.toml");
+        let text = include_str!("../../docs/cell.example.toml");
         let c = CellConfig::from_toml(text, Path::new("docs/cell.example.toml")).unwrap();
         assert_eq!(c.fanuc.motion.port(), 11000);
     }

@@ -4,7 +4,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::{ExperimentError, ExperimentReport, LocationReport, TrialStatus};
-use crate::figures::{Bar, FigureError, LabelledPoint, Trace, bars_svg, scatter_svg, traces_svg};
+use crate::analysis::figures::{
+    Bar, FigureError, LabelledPoint, Trace, bars_svg, scatter_svg, traces_svg,
+};
 
 /// The files [`write_outputs`] wrote.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -6,7 +6,7 @@ use std::time::Duration;
 use mock_hw::netft::ForceSource;
 use mock_hw::phantom::{ContactWrench, Phantom, ProbePosition};
 
-use crate::frames::{OrientedMounting, SensorMounting, Wpr, Wrench};
+use crate::host::frames::{OrientedMounting, SensorMounting, Wpr, Wrench};
 
 /// Where the probe is, as the world last saw it (the robot model's true tool pose).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -10,10 +10,10 @@ use adapters::fanuc::link::{
 };
 use adapters::fanuc::wire::{Pose, Termination};
 use adapters::netft::link::{Fault as NetftFault, LinkEvent as NetftEvent, Order};
-use serde::Serialize;
+use serde::ser::{Serialize, SerializeStructVariant, Serializer};
 
-use crate::frames::{Wpr, Wrench};
-use crate::session::{RobotRequest, Session};
+use crate::host::frames::{Wpr, Wrench};
+use crate::host::session::{RobotRequest, Session};
 
 /// Most link-seq ↔ controller-seq pairs remembered (moves are issued one or two at a time).
 const SEQ_MAP_MAX: usize = 64;
@@ -23,24 +23,27 @@ const QUEUED_MAX: usize = 8;
 const NOTES_MAX: usize = 1024;
 
 /// Something the glue noticed that is not a session input (for the recording and diagnostics).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(rename_all = "snake_case")]
+///
+/// Typed; it serialises as `{"<kind>": {"what": "<text>"}}` (the event's `Debug` text), which is
+/// what recordings and trace hashes hold.
+#[derive(Debug, Clone, PartialEq)]
 pub enum GlueNote {
     /// A Net F/T condition that does not end the trial (a malformed datagram, a stall of the
     /// device counter, an unexpected restart, a latched threshold).
     SensorWarning {
-        /// What.
-        what: String,
+        /// The link's fault.
+        fault: NetftFault,
     },
-    /// A Net F/T event worth recording that is not a fault (streaming began, a fault cleared).
+    /// A Net F/T event worth recording that is not a fault (streaming began, a fault cleared, the
+    /// link's tare).
     SensorInfo {
-        /// What.
-        what: String,
+        /// The link's event.
+        event: NetftEvent,
     },
     /// A Fanuc link event that does not end the trial.
     RobotInfo {
-        /// What.
-        what: String,
+        /// What happened.
+        event: RobotInfo,
     },
     /// A new robot state was forwarded to the session.
     RobotState {
@@ -51,6 +54,52 @@ pub enum GlueNote {
         /// Whether the robot reports motion.
         in_motion: bool,
     },
+}
+
+/// A Fanuc link event the bridge records without passing it to the session.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RobotInfo {
+    /// The robot accepted RESET: the link is armed.
+    Armed,
+    /// Another link event (a PING reply, dropped events).
+    Link(FanucEvent),
+}
+
+impl RobotInfo {
+    fn text(&self) -> String {
+        match self {
+            Self::Armed => "armed".into(),
+            Self::Link(event) => format!("{event:?}"),
+        }
+    }
+}
+
+impl Serialize for GlueNote {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let what = |serializer: S, index: u32, kind: &'static str, text: String| {
+            let mut v = serializer.serialize_struct_variant("GlueNote", index, kind, 1)?;
+            v.serialize_field("what", &text)?;
+            v.end()
+        };
+        match self {
+            Self::SensorWarning { fault } => {
+                what(serializer, 0, "sensor_warning", format!("{fault:?}"))
+            }
+            Self::SensorInfo { event } => what(serializer, 1, "sensor_info", format!("{event:?}")),
+            Self::RobotInfo { event } => what(serializer, 2, "robot_info", event.text()),
+            Self::RobotState {
+                position_mm,
+                wpr,
+                in_motion,
+            } => {
+                let mut v = serializer.serialize_struct_variant("GlueNote", 3, "robot_state", 3)?;
+                v.serialize_field("position_mm", position_mm)?;
+                v.serialize_field("wpr", wpr)?;
+                v.serialize_field("in_motion", in_motion)?;
+                v.end()
+            }
+        }
+    }
 }
 
 /// The Fanuc half of the glue. See the module docs.
@@ -123,7 +172,7 @@ impl FanucBridge {
     fn armed_note(&mut self) {
         self.rearming = false;
         self.note(GlueNote::RobotInfo {
-            what: "armed".into(),
+            event: RobotInfo::Armed,
         });
     }
 
@@ -288,7 +337,7 @@ impl FanucBridge {
                         .on_robot_fault(now, format!("robot refused re-arm (alarm {alarm_code})"));
                 }
                 other => self.note(GlueNote::RobotInfo {
-                    what: format!("{other:?}"),
+                    event: RobotInfo::Link(other),
                 }),
             }
         }
@@ -332,17 +381,12 @@ pub fn netft_event(
                 session.on_sensor_fault(now, format!("net f/t: {fault:?}"));
                 (None, None)
             }
-            other => (
-                None,
-                Some(GlueNote::SensorWarning {
-                    what: format!("{other:?}"),
-                }),
-            ),
+            other => (None, Some(GlueNote::SensorWarning { fault: *other })),
         },
         other => (
             None,
             Some(GlueNote::SensorInfo {
-                what: format!("{other:?}"),
+                event: other.clone(),
             }),
         ),
     }

@@ -4,7 +4,7 @@ use mock_hw::phantom::Preset;
 use serde::Serialize;
 
 use super::{LocationReport, TrialResult, TrialStatus};
-use crate::stats::ranksum::rank_sum_exact;
+use crate::analysis::stats::ranksum::rank_sum_exact;
 
 /// Arithmetic mean (NaN for no values).
 pub fn mean(values: &[f64]) -> f64 {

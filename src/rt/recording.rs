@@ -22,8 +22,8 @@ use foxglove::messages::{
 use foxglove::{Channel, Context, McapCompression, McapWriteOptions, McapWriterHandle};
 use serde::Serialize;
 
-use crate::session::{RobotRequest, SessionEvent};
-use crate::trace::{TraceItem, TraceSink};
+use crate::host::session::{RobotRequest, SessionEvent};
+use crate::host::trace::{RawLink, TraceItem, TraceSink};
 
 /// Topic names, stable: tools and the replay command depend on them.
 pub mod topics {
@@ -159,81 +159,6 @@ pub struct RawBytesRecord {
     /// The bytes, as they crossed the link (a protobuf `bytes` field: a `Vec<u8>` would be encoded
     /// as a repeated `uint32`, one tag per byte).
     pub bytes: foxglove::bytes::Bytes,
-}
-
-/// Which link and direction raw bytes belong to, plus the two channels that make a recording of the
-/// real-time runner replayable (`palpate replay`): the runner's wake log and the trial's checkpoint.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum RawLink {
-    /// PC → robot, motion port.
-    FanucToRobot,
-    /// Robot → PC on the motion port (replies; state too on a serial line). The virtual-time world
-    /// logs both robot ports here. An empty message: the stream ended.
-    FanucFromRobot,
-    /// Robot → PC on the state port (STATUS, CART_STATE). An empty message: the stream ended.
-    FanucStateFromRobot,
-    /// PC → Net F/T box.
-    NetftToBox,
-    /// Net F/T box → PC.
-    NetftFromBox,
-    /// Inputs to the pure state that carry no bytes: `service`, `interrupt`, `stop`, `motion write
-    /// failed` (see [`crate::runner::pass::wake`]).
-    Wake,
-    /// The trial's start: session config, mode, and both pure links' state, CBOR
-    /// ([`crate::replay::Checkpoint`]).
-    Checkpoint,
-}
-
-impl RawLink {
-    /// Every channel, in the order the recorder creates them.
-    pub const ALL: [Self; 7] = [
-        Self::FanucToRobot,
-        Self::FanucFromRobot,
-        Self::FanucStateFromRobot,
-        Self::NetftToBox,
-        Self::NetftFromBox,
-        Self::Wake,
-        Self::Checkpoint,
-    ];
-
-    /// Its topic.
-    pub fn topic(self) -> &'static str {
-        match self {
-            Self::FanucToRobot => "/raw/fanuc/tx",
-            Self::FanucFromRobot => "/raw/fanuc/rx",
-            Self::FanucStateFromRobot => "/raw/fanuc/state/rx",
-            Self::NetftToBox => "/raw/netft/tx",
-            Self::NetftFromBox => "/raw/netft/rx",
-            Self::Wake => "/raw/wake",
-            Self::Checkpoint => "/replay/checkpoint",
-        }
-    }
-
-    /// The channel for bytes from the robot on `port`.
-    pub fn from_robot(port: adapters::fanuc::link::Port) -> Self {
-        match port {
-            adapters::fanuc::link::Port::Motion => Self::FanucFromRobot,
-            adapters::fanuc::link::Port::State => Self::FanucStateFromRobot,
-        }
-    }
-
-    /// The channel of `topic`, if it is one.
-    pub fn from_topic(topic: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|l| l.topic() == topic)
-    }
-
-    /// Its position in [`Self::ALL`].
-    pub(crate) fn index(self) -> usize {
-        match self {
-            Self::FanucToRobot => 0,
-            Self::FanucFromRobot => 1,
-            Self::FanucStateFromRobot => 2,
-            Self::NetftToBox => 3,
-            Self::NetftFromBox => 4,
-            Self::Wake => 5,
-            Self::Checkpoint => 6,
-        }
-    }
 }
 
 /// Why a recording could not be written.
@@ -468,7 +393,7 @@ impl Recorder {
     pub fn robot_state(&mut self, t: Duration, record: &RobotStateRecord) {
         let at = self.stamp(t);
         self.robot_state.log_with_time(record, at);
-        let rotation = crate::frames::Wpr {
+        let rotation = crate::host::frames::Wpr {
             w_deg: record.w_deg,
             p_deg: record.p_deg,
             r_deg: record.r_deg,

@@ -28,7 +28,7 @@ use mock_hw::phantom::Preset;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::world::{WorldConfig, WorldError};
+use crate::sim::world::{WorldConfig, WorldError};
 
 pub use cell::CellTrialRunner;
 pub use output::{OutputFiles, write_outputs};
@@ -378,7 +378,7 @@ pub enum ExperimentError {
     },
     /// A figure could not be drawn.
     #[error("experiment: {0}")]
-    Figure(#[from] crate::figures::FigureError),
+    Figure(#[from] crate::analysis::figures::FigureError),
 }
 
 /// Parses a location list such as `none,3,6,9,12,15` (a bare number `n` means `nodule-n`; full

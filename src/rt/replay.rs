@@ -1,94 +1,39 @@
-//! `palpate replay`: runs a recorded real-time trial again, offline, and checks that the session, the
-//! glue and both pure links send exactly the bytes the recording says they sent.
+//! `palpate replay`: runs a recorded real-time trial again, offline, and checks that the host sends
+//! exactly the bytes the recording says it sent.
 //!
 //! A recording of the real-time runner (`palpate run`, `palpate demo`, `palpate experiment
-//! --config`, with `recording.raw_bytes` on) holds every input of a trial:
+//! --config`, with `recording.raw_bytes` on) holds every input of a trial, as the
+//! [`Host`](crate::host::Host) traces it with [`HostOptions::record_raw`]:
 //! - `/replay/checkpoint`: at the trial's start, the session config, the mode, the start time and the
 //!   state of both pure link state machines ([`Checkpoint`], CBOR: exact floats, NaN included);
 //! - `/raw/netft/rx`, `/raw/fanuc/rx`, `/raw/fanuc/state/rx`: every datagram and every chunk of
-//!   robot bytes as it was read, at the time it was fed to its link (an empty message: the stream
+//!   robot bytes as it was read, at the time it was fed to the host (an empty message: the stream
 //!   ended);
-//! - `/raw/wake`: every other call into the pure state ([`crate::runner::pass::wake`]).
+//! - `/raw/wake`: every other call into the host ([`crate::host::wake`]).
 //!
-//! The replay rebuilds the links from the checkpoint, starts a fresh session, feeds every input at
-//! its recorded time through the same service pass the runner runs ([`crate::runner::pass`]), and
-//! compares what the links queue for sending with `/raw/fanuc/tx` and `/raw/netft/tx`, message by
-//! message. Because everything it runs is pure, a match is exact: the same moves, to the bit, in the
-//! same order, and the same heartbeats and RDT requests. A capture from a real cell becomes a
-//! regression test this way: a change to the controller, the glue or a codec that alters one byte
-//! the cell would have been sent shows up as the first mismatch.
+//! The replay rebuilds the host from the checkpoint, starts the trial, feeds every input at its
+//! recorded time through the same calls the runner made, and compares what the host transmits with
+//! `/raw/fanuc/tx` and `/raw/netft/tx`, message by message. Because the host is pure, a match is
+//! exact: the same moves, to the bit, in the same order, and the same heartbeats and RDT requests.
+//! A capture from a real cell becomes a regression test this way: a change to the controller, the
+//! glue or a codec that alters one byte the cell would have been sent shows up as the first
+//! mismatch.
 //!
-//! Recordings of the virtual-time world carry no checkpoint: a simulated run is reproduced by its
-//! seed instead (`PALPATE_SEED`).
+//! The virtual-time world traces the same way when `record_raw` is set, so a simulated run's
+//! recording replays too; without it, a simulated run is reproduced by its seed (`PALPATE_SEED`).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use adapters::fanuc::link::{Link as FanucLink, Port};
-use adapters::netft::link::Link as NetftLink;
+use adapters::fanuc::link::Port;
 use controller::Mode;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-use crate::fitar::pb;
-use crate::recording::RawLink;
-use crate::runner::NoProgress;
-use crate::runner::pass::{self, TrialCore};
-use crate::session::{RobotRequest, Session, SessionConfig, SessionError};
-use crate::trace::{TraceItem, TraceSink};
-
-/// The checkpoint format this build writes and reads.
-pub const CHECKPOINT_FORMAT: u32 = 1;
-
-/// The state a trial starts from: enough to run it again.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Checkpoint {
-    /// [`CHECKPOINT_FORMAT`] of the writer.
-    pub format: u32,
-    /// The runner's clock at the session's start.
-    pub t0: Duration,
-    /// The mode run.
-    pub mode: Mode,
-    /// The session's configuration.
-    pub session: SessionConfig,
-    /// The Fanuc link as the trial found it.
-    pub fanuc: FanucLink,
-    /// The Net F/T link as the trial found it.
-    pub netft: NetftLink,
-}
-
-impl Checkpoint {
-    /// A checkpoint of the links now, for a session starting at `t0`.
-    pub fn new(
-        t0: Duration,
-        mode: Mode,
-        session: &SessionConfig,
-        fanuc: &FanucLink,
-        netft: &NetftLink,
-    ) -> Self {
-        Self {
-            format: CHECKPOINT_FORMAT,
-            t0,
-            mode,
-            session: session.clone(),
-            fanuc: fanuc.clone(),
-            netft: netft.clone(),
-        }
-    }
-
-    /// CBOR bytes.
-    pub fn encode(&self) -> Result<Vec<u8>, ciborium::ser::Error<std::io::Error>> {
-        let mut out = Vec::new();
-        ciborium::into_writer(self, &mut out)?;
-        Ok(out)
-    }
-
-    /// Reads CBOR bytes back.
-    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
-        let value: Self = ciborium::from_reader(bytes).map_err(|e| e.to_string())?;
-        Ok(value)
-    }
-}
+use crate::analysis::fitar::pb;
+use crate::host::session::{RobotRequest, SessionError};
+use crate::host::trace::{RawLink, TraceItem, TraceSink};
+use crate::host::{CHECKPOINT_FORMAT, Checkpoint, Host, HostOptions, wake};
 
 /// Why a recording could not be replayed.
 #[derive(Debug, thiserror::Error)]
@@ -196,6 +141,74 @@ fn raw_bytes_of(data: &[u8]) -> Result<Vec<u8>, String> {
     Ok(Vec::new())
 }
 
+/// Collects a trace's raw items into the [`Recorded`] trial they describe: the first checkpoint and
+/// every raw message after it, as a recording holds them. A sink for drivers that trace with
+/// [`HostOptions::record_raw`] (the world too), so that a run can be replayed without a file.
+#[derive(Debug, Default)]
+pub struct RawCapture {
+    checkpoint: Option<Result<Checkpoint, String>>,
+    inputs: Vec<(Duration, Input)>,
+    fanuc_tx: Vec<(Duration, Vec<u8>)>,
+    netft_tx: Vec<(Duration, Vec<u8>)>,
+}
+
+impl TraceSink for RawCapture {
+    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
+        let TraceItem::Raw { link, bytes } = item else {
+            return;
+        };
+        if link == RawLink::Checkpoint {
+            if self.checkpoint.is_none() {
+                self.checkpoint = Some(Checkpoint::decode(bytes));
+            }
+            return;
+        }
+        if self.checkpoint.is_none() {
+            return;
+        }
+        let bytes = bytes.to_vec();
+        match link {
+            RawLink::FanucToRobot => self.fanuc_tx.push((t, bytes)),
+            RawLink::NetftToBox => self.netft_tx.push((t, bytes)),
+            RawLink::NetftFromBox => self.inputs.push((t, Input::Datagram(bytes))),
+            RawLink::FanucFromRobot => self.inputs.push((
+                t,
+                Input::Robot {
+                    port: Port::Motion,
+                    bytes,
+                },
+            )),
+            RawLink::FanucStateFromRobot => self.inputs.push((
+                t,
+                Input::Robot {
+                    port: Port::State,
+                    bytes,
+                },
+            )),
+            RawLink::Wake => self.inputs.push((t, Input::Wake(bytes))),
+            RawLink::Checkpoint => {}
+        }
+    }
+}
+
+impl RawCapture {
+    /// The trial captured.
+    ///
+    /// # Errors
+    /// No checkpoint was traced, or it does not decode (the decoder's message).
+    pub fn into_recorded(self) -> Result<Recorded, String> {
+        let checkpoint = self
+            .checkpoint
+            .ok_or_else(|| "no checkpoint was traced".to_owned())??;
+        Ok(Recorded {
+            checkpoint,
+            inputs: self.inputs,
+            fanuc_tx: self.fanuc_tx,
+            netft_tx: self.netft_tx,
+        })
+    }
+}
+
 impl Recorded {
     /// Reads the trial in MCAP `bytes` (`path` names it in errors).
     pub fn from_mcap(path: &Path, bytes: &[u8]) -> Result<Self, ReplayError> {
@@ -203,7 +216,7 @@ impl Recorded {
             path: path.to_owned(),
             message,
         };
-        let stream = crate::mcapread::messages(bytes).map_err(mcap_err)?;
+        let stream = crate::rt::mcapread::messages(bytes).map_err(mcap_err)?;
         let mut checkpoint: Option<(u64, Checkpoint)> = None;
         let mut stamped: Vec<(u64, RawLink, Vec<u8>)> = Vec::new();
         let mut counts = [0_usize; RawLink::ALL.len()];
@@ -483,57 +496,44 @@ pub fn replay(file: &Path, recorded: &Recorded) -> Result<ReplayReport, ReplayEr
 /// [`replay`], also returning every message the replay sent (for checks on modified inputs).
 pub fn replay_sent(file: &Path, recorded: &Recorded) -> Result<(ReplayReport, Sent), ReplayError> {
     let cp = &recorded.checkpoint;
-    let mut fanuc = cp.fanuc.clone();
-    let mut netft = cp.netft.clone();
-    let session = Session::new(cp.session.clone(), cp.mode, cp.t0).map_err(|source| {
-        ReplayError::Session {
+    let mut host = Host::resume(cp.fanuc.clone(), cp.netft.clone(), HostOptions::default());
+    let mut sink = Requests::default();
+    host.start_trial(cp.t0, cp.session.clone(), cp.mode, &mut sink)
+        .map_err(|source| ReplayError::Session {
             path: file.to_owned(),
             source,
-        }
-    })?;
-    let mut trial = TrialCore::start(session, cp.t0, &mut fanuc);
-    let mut sink = Requests::default();
+        })?;
     let mut fanuc_tx: Vec<Vec<u8>> = Vec::new();
     let mut netft_tx: Vec<Vec<u8>> = Vec::new();
-    let mut drain = |fanuc: &mut FanucLink, netft: &mut NetftLink| {
-        while let Some(b) = fanuc.poll_transmit() {
+    let drain = |host: &mut Host,
+                 now: Duration,
+                 sink: &mut Requests,
+                 fanuc_tx: &mut Vec<Vec<u8>>,
+                 netft_tx: &mut Vec<Vec<u8>>| {
+        while let Some(b) = host.poll_robot_transmit(now, sink) {
             fanuc_tx.push(b);
         }
-        while let Some(b) = netft.poll_transmit() {
+        while let Some(b) = host.poll_sensor_transmit(now, sink) {
             netft_tx.push(b.to_vec());
         }
     };
-    drain(&mut fanuc, &mut netft);
+    drain(&mut host, cp.t0, &mut sink, &mut fanuc_tx, &mut netft_tx);
     let mut last_t = cp.t0;
     let mut wakes = 0;
     for (t, input) in &recorded.inputs {
         let now = *t;
         last_t = last_t.max(now);
         match input {
-            Input::Datagram(bytes) => {
-                // Malformed datagrams are counted by the link, as in the runner.
-                let _ = netft.handle_datagram(now, bytes);
-            }
+            Input::Datagram(bytes) => host.handle_sensor_datagram(now, bytes, &mut sink),
             Input::Robot { port, bytes } if bytes.is_empty() => {
-                fanuc.handle_disconnect(now, *port);
+                host.handle_robot_closed(now, *port, &mut sink);
             }
-            Input::Robot { port, bytes } => fanuc.handle_bytes(now, *port, bytes),
+            Input::Robot { port, bytes } => host.handle_robot_bytes(now, *port, bytes, &mut sink),
             Input::Wake(tag) => match tag.as_slice() {
-                pass::wake::SERVICE => {
-                    pass::service_pass(
-                        now,
-                        &mut fanuc,
-                        &mut netft,
-                        &mut trial,
-                        &mut sink,
-                        cp.mode,
-                        cp.t0,
-                        &mut NoProgress,
-                    );
-                }
-                pass::wake::INTERRUPT => pass::interrupt(now, &mut trial),
-                pass::wake::STOP => fanuc.stop(now),
-                pass::wake::MOTION_WRITE_FAILED => pass::motion_write_failed(now, &mut fanuc),
+                wake::SERVICE => host.service(now, &mut sink),
+                wake::INTERRUPT => host.interrupt(now, &mut sink),
+                wake::STOP => host.stop(now, &mut sink),
+                wake::MOTION_WRITE_FAILED => host.handle_robot_closed(now, Port::Motion, &mut sink),
                 other => {
                     return Err(ReplayError::Message {
                         path: file.to_owned(),
@@ -547,7 +547,7 @@ pub fn replay_sent(file: &Path, recorded: &Recorded) -> Result<(ReplayReport, Se
         if matches!(input, Input::Wake(_)) {
             wakes += 1;
         }
-        drain(&mut fanuc, &mut netft);
+        drain(&mut host, now, &mut sink, &mut fanuc_tx, &mut netft_tx);
     }
     let fanuc_cmp = compare(&recorded.fanuc_tx, &fanuc_tx, cp.t0, describe_fanuc);
     let netft_cmp = compare(&recorded.netft_tx, &netft_tx, cp.t0, describe_netft);
@@ -562,10 +562,7 @@ pub fn replay_sent(file: &Path, recorded: &Recorded) -> Result<(ReplayReport, Se
         duration_s: last_t.saturating_sub(cp.t0).as_secs_f64(),
         requests: sink.requests,
         moves: sink.moves,
-        outcome: trial
-            .outcome
-            .as_ref()
-            .map(|o| format!("{:?}", o.outcome.reason)),
+        outcome: host.outcome().map(|o| format!("{:?}", o.outcome.reason)),
         fanuc: fanuc_cmp,
         netft: netft_cmp,
         matches,
@@ -587,7 +584,7 @@ mod tests {
     fn fixture_checkpoint_cbor() -> Vec<u8> {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/replay/static.mcap");
         let bytes = std::fs::read(&path).expect("the fixture is committed");
-        let stream = crate::mcapread::messages(&bytes).expect("the fixture is MCAP");
+        let stream = crate::rt::mcapread::messages(&bytes).expect("the fixture is MCAP");
         let message = stream
             .into_iter()
             .find(|m| m.channel.topic == RawLink::Checkpoint.topic())

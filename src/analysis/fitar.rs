@@ -15,7 +15,7 @@ use controller::ar::polynomial_roots;
 use controller::{FitError, Root, Roots, fit_least_squares, fit_yule_walker};
 use serde::Serialize;
 
-use crate::recording::topics;
+use crate::rt::recording::topics;
 
 /// Most samples read from one file (a bound on memory: 24 h at 1 kHz is 86.4 M).
 pub const SERIES_MAX: usize = 100_000_000;
@@ -498,7 +498,7 @@ fn read_mcap(path: &Path, bytes: &[u8], column: &str) -> Result<SeriesFile, FitA
         message,
     };
     // Schemas per topic, from the first message of each channel.
-    let all = crate::mcapread::messages(bytes).map_err(mcap_err)?;
+    let all = crate::rt::mcapread::messages(bytes).map_err(mcap_err)?;
     let mut schemas: Vec<(String, String, String, Vec<pb::MessageType>)> = Vec::new();
     for message in &all {
         let topic = &message.channel.topic;

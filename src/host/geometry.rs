@@ -8,7 +8,7 @@
 use adapters::fanuc::Envelope;
 use serde::{Deserialize, Serialize};
 
-use crate::session::SessionConfig;
+use crate::host::session::SessionConfig;
 
 /// The palpation site and the space around it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -120,7 +120,7 @@ impl CellGeometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::session::Session;
+    use crate::host::session::Session;
     use controller::Mode;
 
     #[test]
@@ -151,7 +151,7 @@ mod tests {
     /// default geometry, so the three layers (PC link, KAREL, emulator) hold the same limits.
     #[test]
     fn karel_envelope_matches_the_default_geometry() {
-        let text = include_str!("../adapters/karel/palp_cfg.kl");
+        let text = include_str!("../../adapters/karel/palp_cfg.kl");
         let value = |name: &str| -> f64 {
             text.lines()
                 .map(str::trim)

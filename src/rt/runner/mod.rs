@@ -1,17 +1,17 @@
-//! The real-time runner: one tokio `select!` loop driving the [`Session`], the [`FanucBridge`] and the
-//! **pure** link state machines (`adapters::fanuc::link::Link`, `adapters::netft::link::Link`) over
-//! real sockets or a serial line. It does only the IO: bytes read go to `link.handle_bytes` /
-//! `handle_datagram`, `poll_transmit` output is written, and the loop sleeps until the earliest
-//! deadline of the session and both links. Everything else — tare, frames, safety monitor, the
-//! controller, the glue — is the same code the virtual-time world runs.
+//! The real-time runner: one tokio `select!` loop around the pure [`Host`] over real sockets or a
+//! serial line. It does only the IO: bytes read go to [`Host::handle_robot_bytes`] /
+//! [`Host::handle_sensor_datagram`], [`Host::service`] runs after every wake, what the host transmits
+//! is written, and the loop sleeps until [`Host::poll_timeout`]. Everything else — tare, frames,
+//! safety monitor, the controller, the glue, both links — is the host, the same code the
+//! virtual-time world and the replay run.
 //!
-//! Every item goes to a [`TraceSink`] (the recorder, the figure collector).
+//! Every item goes to a [`TraceSink`] (the recorder, the figure collector); the host traces raw
+//! bytes too, so a recording replays ([`crate::rt::replay`]).
 //!
 //! Ctrl-C (SIGINT) during a trial tells the session the robot must stop (`on_robot_fault` with
 //! "operator interrupt"): the controller ends, the retract is commanded and awaited (at most
 //! [`INTERRUPT_RETRACT_S`]); a second Ctrl-C latches a stop at once.
 
-pub mod pass;
 pub mod stats;
 
 use std::io;
@@ -22,22 +22,25 @@ use std::time::Duration;
 use adapters::fanuc::link::{Link as FanucLink, Port};
 use adapters::fanuc::wire::{CartState, RobotStatus};
 use adapters::netft::config::DeviceConfig;
-use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig, LinkEvent, Sample};
+use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
 use adapters::netft::transport::{TransportConfig, discover_config, rdt_socket};
-use controller::{Mode, Phase};
+use controller::{Event, Mode, Phase};
 use serde::Serialize;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpStream, UdpSocket};
 use tokio::time::Instant;
 
-use crate::cellconfig::CellConfig;
-use crate::recording::RawLink;
-use crate::replay::Checkpoint;
-use crate::session::{RobotRequest, Session, SessionConfig, SessionError, SessionOutcome};
-use crate::trace::{TraceItem, TraceSink};
-use pass::TrialCore;
+use crate::host::session::{
+    RobotRequest, SessionConfig, SessionError, SessionEvent, SessionOutcome,
+};
+use crate::host::trace::{TraceItem, TraceSink};
+use crate::host::{Host, HostOptions};
+use crate::rt::cellconfig::CellConfig;
 
 pub use stats::LoopStats;
+
+/// The reason the session is given on the first Ctrl-C.
+pub use crate::host::INTERRUPT_REASON;
 
 /// How long the retract may take after Ctrl-C before the runner latches a stop and gives up.
 pub const INTERRUPT_RETRACT_S: f64 = 20.0;
@@ -99,10 +102,9 @@ enum Read {
 /// A live connection to a cell: the robot stream(s), the RDT socket and both pure links.
 pub struct Connection {
     epoch: Instant,
-    fanuc: FanucLink,
+    host: Host,
     motion: Option<Pin<Box<dyn RobotStream>>>,
     state: Option<Pin<Box<dyn RobotStream>>>,
-    netft: NetftLink,
     udp: UdpSocket,
     device: DeviceConfig,
     rcvbuf_granted_bytes: usize,
@@ -111,10 +113,7 @@ pub struct Connection {
     udp_buf: Vec<u8>,
     sigint: Option<tokio::signal::unix::Signal>,
     stats: LoopStats,
-    latest_sample: Option<Sample>,
     last_arrival: Option<Instant>,
-    netft_notes: Vec<String>,
-    fanuc_events: Vec<String>,
 }
 
 impl std::fmt::Debug for Connection {
@@ -283,12 +282,19 @@ impl Connection {
         });
         let fanuc = FanucLink::new(cell.fanuc.link_config(&cell.geometry), Duration::ZERO);
         let sigint = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok();
-        let mut conn = Self {
-            epoch,
+        // The runner always traces raw bytes; the recorder keeps them when `recording.raw_bytes`
+        // is on.
+        let host = Host::new(
+            epoch.elapsed(),
             fanuc,
+            netft,
+            HostOptions { record_raw: true },
+        );
+        Ok(Self {
+            epoch,
+            host,
             motion: Some(motion),
             state,
-            netft,
             udp,
             device,
             rcvbuf_granted_bytes: granted,
@@ -297,14 +303,8 @@ impl Connection {
             udp_buf: vec![0; 65_536],
             sigint,
             stats: LoopStats::default(),
-            latest_sample: None,
             last_arrival: None,
-            netft_notes: Vec::new(),
-            fanuc_events: Vec::new(),
-        };
-        let now = conn.now();
-        conn.netft.start(now);
-        Ok(conn)
+        })
     }
 
     /// Time since the connection's epoch (the runner's clock).
@@ -319,13 +319,13 @@ impl Connection {
 
     /// The Fanuc link (read-only).
     pub fn fanuc_link(&self) -> &FanucLink {
-        &self.fanuc
+        self.host.fanuc()
     }
 
     /// Waits for one IO event or the earliest deadline, and feeds what arrived to the pure links.
     async fn wait(&mut self, sink: &mut dyn TraceSink, deadline: Option<Duration>) -> Wake {
-        let mut at = self.fanuc.poll_timeout();
-        for d in [self.netft.poll_timeout(), deadline].into_iter().flatten() {
+        let mut at = self.host.poll_timeout();
+        if let Some(d) = deadline {
             at = at.min(d);
         }
         let sleep_until = self.epoch + at;
@@ -353,15 +353,7 @@ impl Connection {
                         Ok(n) => {
                             let now = self.now();
                             let bytes = self.udp_buf.get(..n).unwrap_or_default();
-                            sink.record(
-                                now,
-                                TraceItem::Raw {
-                                    link: RawLink::NetftFromBox,
-                                    bytes,
-                                },
-                            );
-                            // Malformed datagrams are counted and reported by the link.
-                            let _ = self.netft.handle_datagram(now, bytes);
+                            self.host.handle_sensor_datagram(now, bytes, sink);
                             self.stats.datagrams += 1;
                         }
                         Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
@@ -402,70 +394,33 @@ impl Connection {
                     Port::State => &self.state_buf,
                 };
                 let bytes = buf.get(..n).unwrap_or_default();
-                sink.record(
-                    now,
-                    TraceItem::Raw {
-                        link: RawLink::from_robot(port),
-                        bytes,
-                    },
-                );
-                self.fanuc.handle_bytes(now, port, bytes);
+                self.host.handle_robot_bytes(now, port, bytes, sink);
             }
             _ => {
-                // An empty message on the port's channel records the end of the stream.
-                sink.record(
-                    now,
-                    TraceItem::Raw {
-                        link: RawLink::from_robot(port),
-                        bytes: &[],
-                    },
-                );
                 match port {
                     Port::Motion => self.motion = None,
                     Port::State => self.state = None,
                 }
-                self.fanuc.handle_disconnect(now, port);
+                self.host.handle_robot_closed(now, port, sink);
             }
         }
     }
 
-    /// Writes what both links want to send.
+    /// Writes what the host transmits.
     async fn flush(&mut self, sink: &mut dyn TraceSink) {
-        while let Some(bytes) = self.fanuc.poll_transmit() {
-            let now = self.now();
-            sink.record(
-                now,
-                TraceItem::Raw {
-                    link: RawLink::FanucToRobot,
-                    bytes: &bytes,
-                },
-            );
+        while let Some(bytes) = self.host.poll_robot_transmit(self.now(), sink) {
             let Some(m) = self.motion.as_mut() else {
                 continue;
             };
             let ok = m.write_all(&bytes).await.is_ok() && m.flush().await.is_ok();
             if !ok {
+                // The stream is gone: the host sees the motion port close.
                 self.motion = None;
                 let now = self.now();
-                sink.record(
-                    now,
-                    TraceItem::Raw {
-                        link: RawLink::Wake,
-                        bytes: pass::wake::MOTION_WRITE_FAILED,
-                    },
-                );
-                pass::motion_write_failed(now, &mut self.fanuc);
+                self.host.handle_robot_closed(now, Port::Motion, sink);
             }
         }
-        while let Some(request) = self.netft.poll_transmit() {
-            let now = self.now();
-            sink.record(
-                now,
-                TraceItem::Raw {
-                    link: RawLink::NetftToBox,
-                    bytes: &request,
-                },
-            );
+        while let Some(request) = self.host.poll_sensor_transmit(self.now(), sink) {
             if let Err(e) = self.udp.send(&request).await {
                 self.stats.socket_errors += 1;
                 tracing::debug!(error = %e, "RDT send");
@@ -473,30 +428,11 @@ impl Connection {
         }
     }
 
-    /// Pumps both links without a session: keeps the latest sample, notes faults.
+    /// Services the host without a trial (it keeps the latest sample and notes faults) and writes
+    /// what it transmits.
     async fn service_idle(&mut self, sink: &mut dyn TraceSink) {
         let now = self.now();
-        pass::link_timers(now, &mut self.fanuc, &mut self.netft);
-        while let Some(event) = self.netft.poll_event() {
-            match event {
-                LinkEvent::Sample(s) => {
-                    self.latest_sample = Some(s);
-                    self.stats.idle_samples += 1;
-                }
-                LinkEvent::Streaming => {}
-                other => {
-                    if self.netft_notes.len() < 64 {
-                        self.netft_notes.push(format!("{other:?}"));
-                    }
-                }
-            }
-        }
-        while let Some(event) = self.fanuc.poll_event() {
-            if self.fanuc_events.len() < 64 {
-                self.fanuc_events.push(format!("{event:?}"));
-            }
-        }
-        let _ = &sink;
+        self.host.service(now, sink);
         self.flush(sink).await;
     }
 
@@ -505,14 +441,14 @@ impl Connection {
     pub async fn probe(&mut self, sink: &mut dyn TraceSink, timeout: Duration) -> ProbeReport {
         let start = self.now();
         let until = start + timeout;
-        let first_samples = self.stats.idle_samples;
+        let first_samples = self.host.standby().samples;
         let mut enough_at: Option<Duration> = None;
         loop {
             self.service_idle(sink).await;
             let now = self.now();
-            let robot_seen =
-                self.fanuc.latest_status().is_some() && self.fanuc.latest_state().is_some();
-            let samples = self.stats.idle_samples - first_samples;
+            let fanuc = self.host.fanuc();
+            let robot_seen = fanuc.latest_status().is_some() && fanuc.latest_state().is_some();
+            let samples = self.host.standby().samples - first_samples;
             if robot_seen && samples >= 1 && enough_at.is_none() {
                 // Collect a little longer to measure the rate.
                 enough_at = Some(now + Duration::from_millis(250));
@@ -526,9 +462,18 @@ impl Connection {
             }
         }
         let elapsed = self.now().saturating_sub(start);
-        let samples = self.stats.idle_samples - first_samples;
-        let status = self.fanuc.latest_status().map(|(_, s)| s);
-        let state: Option<CartState> = self.fanuc.latest_state().map(|(_, s)| s);
+        let standby = self.host.standby();
+        let samples = standby.samples - first_samples;
+        self.stats.idle_samples = standby.samples;
+        let latest_sample = standby.latest_sample;
+        let netft_notes = standby
+            .netft_notes
+            .iter()
+            .map(|n| format!("{n:?}"))
+            .collect();
+        let fanuc = self.host.fanuc();
+        let status = fanuc.latest_status().map(|(_, s)| s);
+        let state: Option<CartState> = fanuc.latest_state().map(|(_, s)| s);
         ProbeReport {
             netft_config: self.device.clone(),
             rcvbuf_granted_bytes: self.rcvbuf_granted_bytes,
@@ -538,16 +483,16 @@ impl Connection {
             } else {
                 0.0
             },
-            latest_wrench: self.latest_sample.map(|s| s.wrench),
-            latest_status: self.latest_sample.map(|s| s.status.0),
+            latest_wrench: latest_sample.map(|s| s.wrench),
+            latest_status: latest_sample.map(|s| s.status.0),
             robot_status: status,
             robot_allows_motion: status.map(|s| s.allows_motion()),
             robot_pose: state.map(|s| {
                 let p = s.pose;
                 [p.x_mm, p.y_mm, p.z_mm, p.w_deg, p.p_deg, p.r_deg].map(f64::from)
             }),
-            fanuc_latched: self.fanuc.latched().map(ToString::to_string),
-            netft_notes: self.netft_notes.clone(),
+            fanuc_latched: fanuc.latched().map(ToString::to_string),
+            netft_notes,
             elapsed_s: elapsed.as_secs_f64(),
         }
     }
@@ -562,78 +507,50 @@ impl Connection {
         progress: &mut dyn Progress,
     ) -> Result<TrialResult, RunnerError> {
         let t0 = self.now();
-        let session = Session::new(config.clone(), mode, t0)?;
-        let checkpoint = Checkpoint::new(t0, mode, config, &self.fanuc, &self.netft);
-        match checkpoint.encode() {
-            Ok(bytes) => sink.record(
-                t0,
-                TraceItem::Raw {
-                    link: RawLink::Checkpoint,
-                    bytes: &bytes,
-                },
-            ),
-            Err(e) => tracing::warn!(error = %e, "replay checkpoint not recorded"),
-        }
-        let mut trial = Trial {
-            core: TrialCore::start(session, t0, &mut self.fanuc),
-            moved_this_pass: false,
+        self.host.start_trial(t0, config.clone(), mode, sink)?;
+        let mut watch = Watch {
+            mode,
+            t0,
+            progress,
+            moved: false,
             iteration_at: Vec::new(),
         };
         self.stats = LoopStats::default();
         let started = Instant::now();
         let mut interrupted = false;
+        let mut gave_up: Option<&'static str> = None;
         let mut give_up_at: Option<Duration> = None;
         // A backstop far beyond the controller's own limit, in case a device never answers.
         let backstop = t0 + Duration::from_secs_f64(config.controller.limits.max_trial_s + 120.0);
         let mut arrival: Option<Instant> = None;
         loop {
-            trial.moved_this_pass = false;
-            self.service(&mut trial, sink, mode, t0, progress).await;
-            if let (Some(arrived), true) = (arrival.take(), trial.moved_this_pass) {
+            watch.moved = false;
+            self.service(&mut watch, sink).await;
+            if let (Some(arrived), true) = (arrival.take(), watch.moved) {
                 self.stats.push_latency(arrived.elapsed());
             }
-            if trial.core.outcome.is_some() {
+            if self.host.outcome().is_some() {
                 break;
             }
             let now = self.now();
             if give_up_at.is_some_and(|t| now >= t) || now >= backstop {
-                trial
-                    .core
-                    .faults
-                    .push("gave up waiting for the retract".into());
+                gave_up = Some("gave up waiting for the retract");
                 self.stop(sink, now).await;
                 break;
             }
-            let deadline = [
-                trial.core.session.poll_timeout(),
-                give_up_at,
-                Some(backstop),
-            ]
-            .into_iter()
-            .flatten()
-            .min();
+            let deadline = [give_up_at, Some(backstop)].into_iter().flatten().min();
             match self.wait(sink, deadline).await {
                 Wake::Interrupt if !interrupted => {
                     interrupted = true;
                     let now = self.now();
                     tracing::warn!("interrupted: stopping and retracting");
                     give_up_at = Some(now + Duration::from_secs_f64(INTERRUPT_RETRACT_S));
-                    sink.record(
-                        now,
-                        TraceItem::Raw {
-                            link: RawLink::Wake,
-                            bytes: pass::wake::INTERRUPT,
-                        },
-                    );
-                    pass::interrupt(now, &mut trial.core);
+                    self.host.interrupt(now, sink);
                 }
                 Wake::Interrupt => {
                     let now = self.now();
                     tracing::warn!("second interrupt: latching a stop now");
-                    trial
-                        .core
-                        .faults
-                        .push("second interrupt: stop latched".into());
+                    gave_up = Some("second interrupt: stop latched");
                     self.stop(sink, now).await;
                     break;
                 }
@@ -642,10 +559,13 @@ impl Connection {
             }
         }
         let duration_s = started.elapsed().as_secs_f64();
-        self.stats.set_iterations(&trial.iteration_at);
-        let core = trial.core;
-        let mut faults = core.faults;
-        if let Some(v) = core
+        self.stats.set_iterations(&watch.iteration_at);
+        let log = self.host.end_trial().unwrap_or_default();
+        let mut faults = log.faults;
+        if let Some(text) = gave_up {
+            faults.push(text.into());
+        }
+        if let Some(v) = log
             .outcome
             .as_ref()
             .and_then(|o| o.safety_violation.as_ref())
@@ -654,68 +574,39 @@ impl Connection {
         }
         Ok(TrialResult {
             mode,
-            outcome: core.outcome,
+            outcome: log.outcome,
             interrupted,
             duration_s,
-            samples: core.samples,
+            samples: log.samples,
             faults,
             stats: self.stats.clone(),
-            last_request: core.last_request,
+            last_request: log.last_request,
         })
     }
 
-    async fn service(
-        &mut self,
-        trial: &mut Trial,
-        sink: &mut dyn TraceSink,
-        mode: Mode,
-        t0: Duration,
-        progress: &mut dyn Progress,
-    ) {
+    /// One service of the host at the clock's now, then the writes.
+    async fn service(&mut self, watch: &mut Watch<'_>, sink: &mut dyn TraceSink) {
         let now = self.now();
-        sink.record(
+        self.host.service(
             now,
-            TraceItem::Raw {
-                link: RawLink::Wake,
-                bytes: pass::wake::SERVICE,
+            &mut Watched {
+                watch: &mut *watch,
+                inner: &mut *sink,
             },
         );
-        let report = pass::service_pass(
-            now,
-            &mut self.fanuc,
-            &mut self.netft,
-            &mut trial.core,
-            sink,
-            mode,
-            t0,
-            progress,
-        );
-        trial.moved_this_pass = report.moved;
-        for _ in 0..report.iterations {
-            if trial.iteration_at.len() < 1_000_000 {
-                trial.iteration_at.push(Instant::now());
-            }
-        }
         self.flush(sink).await;
     }
 
-    /// Latches a stop on the Fanuc link (logged for replay) and writes it.
+    /// Latches a stop on the Fanuc link (traced for replay) and writes it.
     async fn stop(&mut self, sink: &mut dyn TraceSink, now: Duration) {
-        sink.record(
-            now,
-            TraceItem::Raw {
-                link: RawLink::Wake,
-                bytes: pass::wake::STOP,
-            },
-        );
-        self.fanuc.stop(now);
+        self.host.stop(now, sink);
         self.flush(sink).await;
     }
 
     /// Stops the RDT stream and closes the robot connection.
     pub async fn close(mut self, sink: &mut dyn TraceSink) -> LoopStats {
         let now = self.now();
-        self.netft.stop(now);
+        self.host.stop_sensor(now);
         self.flush(sink).await;
         if let Some(mut m) = self.motion.take() {
             let _ = m.shutdown().await;
@@ -723,14 +614,54 @@ impl Connection {
         self.stats
     }
 
-    /// Fanuc events seen while idle (probe), as text.
-    pub fn idle_fanuc_events(&self) -> &[String] {
-        &self.fanuc_events
+    /// Fanuc events seen while no trial ran (probe), as text.
+    pub fn idle_fanuc_events(&self) -> Vec<String> {
+        self.host
+            .standby()
+            .fanuc_events
+            .iter()
+            .map(|e| format!("{e:?}"))
+            .collect()
     }
 }
 
-struct Trial {
-    core: TrialCore,
-    moved_this_pass: bool,
+/// What the runner watches in a trial's trace: phases (for progress and the log), iterations (for
+/// the iteration-period statistics) and moves (for the sample-to-command latency).
+struct Watch<'a> {
+    mode: Mode,
+    t0: Duration,
+    progress: &'a mut dyn Progress,
+    moved: bool,
     iteration_at: Vec<Instant>,
+}
+
+/// A sink that shows the trace to a [`Watch`] and passes it on.
+struct Watched<'a, 'b> {
+    watch: &'a mut Watch<'b>,
+    inner: &'a mut dyn TraceSink,
+}
+
+impl TraceSink for Watched<'_, '_> {
+    fn record(&mut self, t: Duration, item: TraceItem<'_>) {
+        match item {
+            TraceItem::Request(RobotRequest::Move { .. }) => self.watch.moved = true,
+            TraceItem::Event(SessionEvent::Controller(Event::PhaseChanged { phase, .. })) => {
+                let mode = self.watch.mode;
+                tracing::info!(mode = mode_name(mode), ?phase, "phase");
+                self.watch
+                    .progress
+                    .phase(mode, *phase, t.saturating_sub(self.watch.t0));
+            }
+            TraceItem::Event(SessionEvent::Controller(Event::Iteration(_)))
+                if self.watch.iteration_at.len() < 1_000_000 =>
+            {
+                self.watch.iteration_at.push(Instant::now());
+            }
+            TraceItem::Event(SessionEvent::SafetyViolation { violation, .. }) => {
+                tracing::warn!(%violation, "safety monitor latched");
+            }
+            _ => {}
+        }
+        self.inner.record(t, item);
+    }
 }

@@ -25,8 +25,8 @@ use controller::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::frames::{OrientedMounting, SensorMounting, Wpr, Wrench};
-use crate::safety::{SafetyLimits, SafetyLimitsError, SafetyMonitor, Verdict, Violation};
+use crate::host::frames::{OrientedMounting, SensorMounting, Wpr, Wrench};
+use crate::host::safety::{SafetyLimits, SafetyLimitsError, SafetyMonitor, Verdict, Violation};
 
 /// The sequence number the session uses for its own retract when the controller does not retract.
 pub const SAFETY_RETRACT_SEQ: u32 = u32::MAX;

@@ -15,8 +15,8 @@ use mock_hw::netft::Window;
 use mock_hw::phantom::Preset;
 use mock_hw::robot::AlarmMidMove;
 
-use crate::world::netem::{NetemConfig, StallWindow};
-use crate::world::{FaultOptions, WorldConfig};
+use crate::sim::netem::{NetemConfig, StallWindow};
+use crate::sim::world::{FaultOptions, WorldConfig};
 
 /// One direction of one link, as raw numbers (probabilities and delays scaled from `u8`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -213,7 +213,7 @@ impl FuzzCase {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::World;
+    use crate::sim::world::World;
 
     #[test]
     fn the_extremes_build_a_world() {

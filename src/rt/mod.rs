@@ -1,0 +1,12 @@
+//! The real-time side, which does IO: the tokio [`runner`] (the [`crate::host::Host`] plus sockets,
+//! a serial line and the clock), MCAP [`recording`] and reading ([`mcapread`]), [`replay`] (the host
+//! plus a recording's inputs), the in-process emulators of `palpate demo` ([`embedded`]), opt-in
+//! real-time scheduling ([`realtime`]) and the TOML cell configuration ([`cellconfig`]).
+
+pub mod cellconfig;
+pub mod embedded;
+pub(crate) mod mcapread;
+pub mod realtime;
+pub mod recording;
+pub mod replay;
+pub mod runner;
