@@ -96,7 +96,9 @@ fn world_every_fault_at_once_finishes() {
     assert!(check.moves > 0, "the session moved the robot");
 }
 
-/// fuzz/artifacts/world/crash-fb88d192ec3af8f50f0aa98d820a96bf6c658085 (session 3).
+/// fuzz/artifacts/world/crash-fb88d192ec3af8f50f0aa98d820a96bf6c658085 (2026-12-17): the tool
+/// ended 0.055 mm below the floor after an approach to a target at the floor; fixed by
+/// `floor_margin_mm`.
 #[test]
 fn world_collision_with_reply_before_execution_keeps_the_robot_above_the_floor() {
     let check = check(&Case {
@@ -164,7 +166,7 @@ fn world_collision_with_reply_before_execution_keeps_the_robot_above_the_floor()
     assert!(check.report.robot_min_z_mm >= check.floor_z_mm);
 }
 
-/// fuzz/artifacts/world/crash-57579ed4b65691edfc4ddca130b37b5c09f799d7 (session 3): every link
+/// fuzz/artifacts/world/crash-57579ed4b65691edfc4ddca130b37b5c09f799d7 (2026-12-17): every link
 /// and box knob near its maximum, so the tare never completes.
 #[test]
 fn world_a_trial_that_never_tares_moves_nothing() {

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::ar::{ArError, ArModel, ArSign, MAX_ORDER, Roots};
 use crate::stiffness::StiffnessFormula;
 
-/// The hard ceiling for `limits.depth_limit_mm` (issue 2: "a depth limit above 6 mm is rejected").
+/// The hard ceiling for `limits.depth_limit_mm`, the paper's 6 mm: `validate` rejects a depth limit above it.
 pub const DEPTH_LIMIT_MAX_MM: f64 = 6.0;
 
 /// The whole trial configuration.
@@ -108,7 +108,7 @@ impl Default for Geometry {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Contact {
-    /// Contact when a fresh force sample exceeds this (N). Issue 2: 0.02 N.
+    /// Contact when a fresh force sample exceeds this (N). The paper gives 0.02 N.
     pub threshold_n: f64,
     /// Approach step (mm). Harness choice: 0.1 mm (contact overshoot ≤ one step).
     pub approach_step_mm: f64,

@@ -1,6 +1,6 @@
-//! Issue 2 §3 properties over any valid config, any timing and any force readings (negative, huge, NaN, ±inf,
-//! late, missing): depth limit and floor, exact ±step and lateral range, bounded termination with a retract,
-//! exactly `order` (= 2) seeding steps before the loop.
+//! The controller's safety and protocol properties over any valid config, any timing and any force readings
+//! (negative, huge, NaN, ±inf, late, missing): depth limit and floor, exact ±step and lateral range, bounded
+//! termination with a retract, exactly `order` (= 2) seeding steps before the loop.
 
 mod common;
 

@@ -59,7 +59,8 @@ fn hertz_table_values_in_purely_elastic_mode() {
             p.reset();
         }
     }
-    // The brief's example, 16/9·E·√R·d^{3/2} = 0.0711 N.
+    // Hertz at ν = 0.5 in closed form, E = 20 kPa, R = 4 mm, d = 1 mm:
+    // 16/9·E·√R·d^{3/2} = 16/9 · 0.02 N/mm² · 2 mm^{1/2} · 1 mm^{3/2} = 0.0711 N.
     let p = Phantom::new(hertz_config(20.0)).expect("valid");
     assert!(close(
         p.elastic_force_n(at(1.0)),

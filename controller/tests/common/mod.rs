@@ -310,7 +310,8 @@ pub fn run(config: Config, mode: Mode, world: &World) -> Trace {
     trace
 }
 
-/// Check the safety and protocol properties of issue 2 §3 on one trace. Returns the first violation.
+/// Check the controller's safety and protocol properties (docs/controller.md §7) on one trace. Returns the
+/// first violation.
 pub fn check_trace(cfg: &Config, mode: Mode, trace: &Trace) -> Result<(), String> {
     const EPS: f64 = 1e-9;
     if let Some(v) = trace.violations.first() {

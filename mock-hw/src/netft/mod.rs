@@ -1,11 +1,12 @@
-//! The ATI Net F/T box emulator (issue 3).
+//! The ATI Net F/T box emulator.
 //!
 //! - [`model`] (pure): the box — ft_sequence at 7000 Hz from power-up, rdt_sequence from 1 per
 //!   start, sample counts, rate rounding, buffered mode, last requester wins, bias, threshold latch,
 //!   Nano17 SI-12-0.12 saturation, TCP 49151 replies, the web pages and CGI settings. Bytes and
 //!   `now` in; datagrams, replies and [`model::NetFtBox::next_deadline`] out. Every byte goes through
 //!   `adapters::netft::wire`.
-//! - [`source`]: the [`source::ForceSource`] trait (scripted profiles now, the tissue phantom later).
+//! - [`source`]: the [`source::ForceSource`] trait (scripted profiles, constant wrenches,
+//!   closures; the tissue phantom through `palpate`'s world and embedded emulators).
 //! - `noise` (private): the seeded ziggurat normal generator behind the sensor noise.
 //! - [`faults`]: one seeded [`faults::FaultOptions`] struct and the [`faults::Injected`] tally.
 //! - [`server`] (tokio): UDP RDT, TCP 49151 and HTTP loopback servers on 127.0.0.1.

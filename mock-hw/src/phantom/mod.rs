@@ -1,4 +1,4 @@
-//! The silicone tissue phantom and the Nano17 transducer model (issue 5).
+//! The silicone tissue phantom and the Nano17 transducer model.
 //!
 //! Pure code: no clock reads, no I/O, no threads; time is an `f64` of seconds since an epoch
 //! chosen by the caller, and the only randomness (sensor noise) comes from a seeded ChaCha8.

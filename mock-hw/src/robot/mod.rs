@@ -1,4 +1,4 @@
-//! The Fanuc R-J3iB robot emulator (issue 4).
+//! The Fanuc R-J3iB robot emulator.
 //!
 //! - [`model`]: the pure robot + KAREL-server model (time as input, seeded), speaking through
 //!   `adapters::fanuc::wire`;
