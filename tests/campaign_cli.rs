@@ -208,14 +208,8 @@ fn experiment_refuses_bad_locations_and_a_missing_cell_config() {
 
 /// A seeded AR(2) series `X_t = c − a1 X_{t−1} − a2 X_{t−2} + ε` (Box–Muller over SplitMix64).
 fn ar2_series(a1: f64, a2: f64, c: f64, sigma: f64, n: usize, seed: u64) -> Vec<f64> {
-    let mut state = seed;
-    let mut unit = || {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1_u64 << 53) as f64
-    };
+    let mut stream = mock_hw::seed::SplitMix64::new(seed);
+    let mut unit = || stream.next_unit();
     let steady = c / (1.0 + a1 + a2);
     let (mut x1, mut x2) = (steady, steady);
     let mut out = Vec::with_capacity(n);

@@ -21,15 +21,11 @@ const N: usize = 20_000;
 const TOL_A: f64 = 0.02;
 
 /// SplitMix64 uniforms and Box–Muller normals: a seeded generator with no dependency.
-struct Rng(u64);
+struct Rng(mock_hw::seed::SplitMix64);
 
 impl Rng {
     fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     fn uniform(&mut self) -> f64 {
@@ -43,7 +39,7 @@ impl Rng {
 
 /// X_t = c − a1·X_{t−1} − a2·X_{t−2} + ε_t, after a 2000-sample burn-in.
 fn synthetic(seed: u64, n: usize) -> Vec<f64> {
-    let mut rng = Rng(seed);
+    let mut rng = Rng(mock_hw::seed::SplitMix64::new(seed));
     let (mut x1, mut x2) = (0.0, 0.0);
     let mut out = Vec::with_capacity(n);
     for i in 0..n + 2000 {

@@ -11,3 +11,4 @@
 pub mod netft;
 pub mod phantom;
 pub mod robot;
+pub mod seed;

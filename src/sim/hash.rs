@@ -92,9 +92,7 @@ impl TraceHash {
             let product = u128::from(last ^ z ^ HASH_K0) * u128::from(HASH_K1 ^ 1);
             z = (product as u64) ^ ((product >> 64) as u64) ^ z.rotate_left(29);
         }
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        mock_hw::seed::mix(z)
     }
 }
 

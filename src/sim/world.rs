@@ -282,10 +282,7 @@ impl TraceSink for Hashing<'_> {
 
 /// A seed for part `part`, derived from the world's seed (SplitMix64).
 fn derive_seed(seed: u64, part: u64) -> u64 {
-    let mut z = seed.wrapping_add(part.wrapping_mul(0x9e37_79b9_7f4a_7c15));
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    mock_hw::seed::mix(seed.wrapping_add(part.wrapping_mul(mock_hw::seed::GAMMA)))
 }
 
 const PC_ADDR: SocketAddr =

@@ -22,16 +22,9 @@ pub(crate) struct NoiseRng {
 impl NoiseRng {
     /// A generator for `seed` (every seed, 0 included, gives a valid non-zero state).
     pub(crate) fn seed_from_u64(seed: u64) -> Self {
-        let mut z = seed;
-        let mut next = || {
-            z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut x = z;
-            x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            x ^ (x >> 31)
-        };
+        let mut z = crate::seed::SplitMix64::new(seed);
         Self {
-            s: [next(), next(), next(), next()],
+            s: [z.next_u64(), z.next_u64(), z.next_u64(), z.next_u64()],
         }
     }
 

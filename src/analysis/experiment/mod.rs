@@ -405,11 +405,9 @@ pub fn parse_locations(text: &str) -> Result<Vec<Preset>, ExperimentError> {
     Ok(out)
 }
 
+/// One SplitMix64 output for state `x`.
 fn splitmix64(x: u64) -> u64 {
-    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    mock_hw::seed::SplitMix64::new(x).next_u64()
 }
 
 /// The seed of one trial: SplitMix64 over the experiment seed, the location (its place in

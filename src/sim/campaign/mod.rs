@@ -25,6 +25,7 @@ use controller::{EndReason, Mode, MoveKind};
 use mock_hw::netft::Window;
 use mock_hw::phantom::Preset;
 use mock_hw::robot::AlarmMidMove;
+use mock_hw::seed::{GAMMA, SplitMix64, mix};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -487,29 +488,21 @@ impl CampaignReport {
     }
 }
 
-/// SplitMix64 of a value.
-const fn mix(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
 /// A seed derived from `seed` and a path of parts.
 fn derive(seed: u64, parts: &[u64]) -> u64 {
     let mut z = mix(seed);
     for p in parts {
-        z = mix(z ^ p.wrapping_add(1).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        z = mix(z ^ p.wrapping_add(1).wrapping_mul(GAMMA));
     }
     z
 }
 
 /// A small seeded generator for the fault draws (SplitMix64).
-struct Draw(u64);
+struct Draw(SplitMix64);
 
 impl Draw {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        mix(self.0)
+        self.0.next_u64()
     }
 
     /// Uniform in `[lo, hi)`.
@@ -626,7 +619,7 @@ pub fn scenario_config(scenario: &Scenario, baseline: &Baseline) -> (WorldConfig
         ScenarioMode::Static => baseline.static_s,
         ScenarioMode::Autonomous => baseline.autonomous_s,
     };
-    let mut d = Draw(derive(scenario.seed, &[7]));
+    let mut d = Draw(SplitMix64::new(derive(scenario.seed, &[7])));
     // A time inside the trial, after the tare and before the final retract: 10–70 % of its
     // nominal duration.
     let inside_s = |d: &mut Draw| 0.3_f64.max(d.range(0.10, 0.70) * trial_s);
