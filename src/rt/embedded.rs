@@ -3,9 +3,11 @@
 //! The R-J3iB emulator (`mock_hw::robot`) serves the Fanuc motion and state ports; the Net F/T
 //! emulator (`mock_hw::netft`) serves RDT/UDP, TCP 49151 and HTTP. The box's force source is a
 //! [`PhantomSource`]: it reads the robot emulator's **true** tool pose (published on a watch channel
-//! by a relay task that follows the robot server's snapshot), asks the phantom for the tissue's force
-//! on the indenter, turns it into the sensor frame with the configured [`SensorMounting`] and the
-//! tool orientation, and passes it through the Nano17 transducer model (offset, noise, saturation).
+//! by a relay task that follows the robot server's snapshot) and hands it to the same
+//! [`TissueSource`] the virtual-time world samples (the phantom placed at the cell's site, its force
+//! on the indenter turned into the sensor frame with the configured [`SensorMounting`] and the tool
+//! orientation), then passes the wrench through the Nano17 transducer model (offset, noise,
+//! saturation). The world's box adds its own noise instead of the transducer's.
 //!
 //! Used by `palpate demo` (everything on 127.0.0.1 port 0) and `palpate mock` (the real ports).
 
@@ -16,17 +18,16 @@ use std::time::Duration;
 use adapters::fanuc::wire::Pose;
 use mock_hw::netft::server::{MockClock, SharedModel};
 use mock_hw::netft::{FaultOptions as NetftFaults, ForceSource, NetFtBox, NetFtOptions};
-use mock_hw::phantom::{
-    Load, Phantom, PhantomConfigError, Preset, ProbePosition, Transducer, TransducerConfig,
-};
+use mock_hw::phantom::{Load, Phantom, PhantomConfigError, Preset, Transducer, TransducerConfig};
 use mock_hw::robot::{FaultKnobs, RobotConfig, RobotServer};
 use serde::{Deserialize, Serialize};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 
-use crate::host::frames::{SensorMounting, Wpr};
+use crate::host::frames::{SensorMounting, Wpr, Wrench};
 use crate::host::geometry::CellGeometry;
 use crate::rt::cellconfig::CellConfig;
+use crate::sim::tissue::{ProbePose, TissueSource};
 
 /// Where each emulated endpoint listens (port 0: any free port).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -171,14 +172,11 @@ pub enum EmulatorError {
     Phantom(#[from] PhantomConfigError),
 }
 
-/// The coupling: the phantom + transducer read the robot's true pose.
+/// The coupling: the world's tissue source, following the robot's true pose, plus the transducer.
 pub struct PhantomSource {
     pose: watch::Receiver<Pose>,
-    phantom: Phantom,
+    tissue: TissueSource,
     transducer: Transducer,
-    mounting: SensorMounting,
-    origin_xy_mm: [f64; 2],
-    surface_z_mm: f64,
     last_t_s: f64,
 }
 
@@ -198,15 +196,38 @@ impl PhantomSource {
         mounting: SensorMounting,
         seed: u64,
     ) -> Result<Self, PhantomConfigError> {
+        let start = probe_pose(&pose.borrow());
+        let tissue = TissueSource::new(
+            Phantom::new(preset.phantom_config())?,
+            mounting,
+            [geometry.site_mm[0], geometry.site_mm[1]],
+            geometry.site_mm[2],
+            start,
+            // The transducer model carries the gauge's offset.
+            Wrench::default(),
+        );
         Ok(Self {
             pose,
-            phantom: Phantom::new(preset.phantom_config())?,
+            tissue,
             transducer: Transducer::new(TransducerConfig::NANO17_SI_12_0_12, seed),
-            mounting,
-            origin_xy_mm: [geometry.site_mm[0], geometry.site_mm[1]],
-            surface_z_mm: geometry.site_mm[2],
             last_t_s: 0.0,
         })
+    }
+}
+
+/// The robot's TCP (the indenter's lowest point) and tool orientation as the tissue sees them.
+fn probe_pose(pose: &Pose) -> ProbePose {
+    ProbePose {
+        tip_mm: [
+            f64::from(pose.x_mm),
+            f64::from(pose.y_mm),
+            f64::from(pose.z_mm),
+        ],
+        wpr: Wpr {
+            w_deg: f64::from(pose.w_deg),
+            p_deg: f64::from(pose.p_deg),
+            r_deg: f64::from(pose.r_deg),
+        },
     }
 }
 
@@ -214,26 +235,12 @@ impl ForceSource for PhantomSource {
     fn wrench_at(&mut self, t: Duration) -> [f64; 6] {
         let t_s = t.as_secs_f64().max(self.last_t_s);
         self.last_t_s = t_s;
-        let pose = *self.pose.borrow();
-        // The robot's TCP is the indenter's lowest point.
-        let probe = ProbePosition {
-            x_mm: f64::from(pose.x_mm) - self.origin_xy_mm[0],
-            y_mm: f64::from(pose.y_mm) - self.origin_xy_mm[1],
-            depth_mm: self.surface_z_mm - f64::from(pose.z_mm),
-        };
-        let contact = self.phantom.step(t_s, probe);
-        let wpr = Wpr {
-            w_deg: f64::from(pose.w_deg),
-            p_deg: f64::from(pose.p_deg),
-            r_deg: f64::from(pose.r_deg),
-        };
-        // Phantom axes are parallel to the user frame's.
-        let w = self
-            .mounting
-            .to_sensor([contact.fx_n, contact.fy_n, contact.fz_n], wpr);
+        let probe = probe_pose(&self.pose.borrow());
+        self.tissue.set_probe(probe);
+        let w = self.tissue.wrench_at(Duration::from_secs_f64(t_s));
         let load = Load {
-            force_n: w.force_n,
-            torque_nmm: w.torque_nm.map(|v| v * 1000.0),
+            force_n: [w[0], w[1], w[2]],
+            torque_nmm: [w[3], w[4], w[5]].map(|v| v * 1000.0),
         };
         let r = self.transducer.sample(t_s, &load);
         [
