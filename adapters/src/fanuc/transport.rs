@@ -6,6 +6,8 @@
 
 use std::io;
 use std::net::SocketAddr;
+use std::pin::Pin;
+use std::time::Duration;
 
 use thiserror::Error;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
@@ -18,6 +20,8 @@ use crate::fanuc::wire::{CartState, Pose, RobotStatus, Termination};
 
 /// Depth of the event channel; older events are dropped (and counted) when the caller lags.
 const EVENT_CHANNEL_DEPTH: usize = 1024;
+/// How long [`FanucClient::connect_tcp`] waits for each server.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// A transport or client failure.
 #[derive(Debug, Error)]
@@ -38,6 +42,189 @@ pub enum TransportError {
     /// The link refused to start arming.
     #[error(transparent)]
     Arm(#[from] ArmError),
+    /// A robot endpoint could not be reached.
+    #[error("{endpoint} {addr}: {source}")]
+    Connect {
+        /// Which endpoint (`fanuc-motion`, `fanuc-state`, `fanuc-serial`).
+        endpoint: &'static str,
+        /// The address or device path.
+        addr: String,
+        /// The cause.
+        #[source]
+        source: io::Error,
+    },
+}
+
+/// A byte stream to the robot (TCP or serial).
+pub trait RobotStream: AsyncRead + AsyncWrite + Unpin + Send {}
+impl<T: AsyncRead + AsyncWrite + Unpin + Send> RobotStream for T {}
+
+/// What [`RobotIo::read`] got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotRead {
+    /// `len` bytes arrived on `port`: [`RobotIo::bytes`] holds them until the next read.
+    Bytes {
+        /// Which port.
+        port: Port,
+        /// How many.
+        len: usize,
+    },
+    /// The stream on `port` ended or failed; it is dropped.
+    Closed {
+        /// Which port.
+        port: Port,
+    },
+}
+
+/// The robot's byte streams as palpate drives them, the one connect, read and write path of the
+/// runner and of [`FanucClient`]: TCP with `TCP_NODELAY` to the motion and state servers, or one
+/// serial line carrying both.
+pub struct RobotIo {
+    motion: Option<Pin<Box<dyn RobotStream>>>,
+    state: Option<Pin<Box<dyn RobotStream>>>,
+    motion_buf: Vec<u8>,
+    state_buf: Vec<u8>,
+}
+
+impl std::fmt::Debug for RobotIo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RobotIo")
+            .field("motion", &self.motion.is_some())
+            .field("state", &self.state.is_some())
+            .finish()
+    }
+}
+
+/// Bytes read from one port at a time (a simple_message frame is at most 68 bytes).
+const READ_BUF_BYTES: usize = 4096;
+
+impl RobotIo {
+    /// Streams already open: `state` is `None` when the state frames share the motion stream (a
+    /// serial line).
+    pub fn new(
+        motion: Pin<Box<dyn RobotStream>>,
+        state: Option<Pin<Box<dyn RobotStream>>>,
+    ) -> Self {
+        Self {
+            motion: Some(motion),
+            state,
+            motion_buf: vec![0; READ_BUF_BYTES],
+            state_buf: vec![0; READ_BUF_BYTES],
+        }
+    }
+
+    /// Connects to the motion and state servers over TCP (`TCP_NODELAY`), each within `timeout`.
+    ///
+    /// # Errors
+    /// [`TransportError::Connect`] naming the endpoint that failed.
+    pub async fn connect_tcp(
+        motion_addr: SocketAddr,
+        state_addr: SocketAddr,
+        timeout: Duration,
+    ) -> Result<Self, TransportError> {
+        let motion = connect_one("fanuc-motion", motion_addr, timeout).await?;
+        let state = connect_one("fanuc-state", state_addr, timeout).await?;
+        Ok(Self::new(Box::pin(motion), Some(Box::pin(state))))
+    }
+
+    /// Opens a serial line (8N1, no flow control) carrying motion and state frames.
+    ///
+    /// # Errors
+    /// [`TransportError::Connect`] naming the device.
+    pub fn open_serial(path: &str, baud_rate: u32) -> Result<Self, TransportError> {
+        use tokio_serial::SerialPortBuilderExt;
+        let line = tokio_serial::new(path, baud_rate)
+            .open_native_async()
+            .map_err(|e| TransportError::Connect {
+                endpoint: "fanuc-serial",
+                addr: path.to_owned(),
+                source: io::Error::other(e.to_string()),
+            })?;
+        Ok(Self::new(Box::pin(line), None))
+    }
+
+    /// Whether the motion stream (the serial line) is still open.
+    #[must_use]
+    pub fn motion_open(&self) -> bool {
+        self.motion.is_some()
+    }
+
+    /// Waits for bytes on either port. Cancel-safe (for `select!`); pending forever when both
+    /// streams are gone.
+    pub async fn read(&mut self) -> RobotRead {
+        let result = tokio::select! {
+            r = read_some(&mut self.motion, &mut self.motion_buf) => (Port::Motion, r),
+            r = read_some(&mut self.state, &mut self.state_buf) => (Port::State, r),
+        };
+        match result {
+            (port, Ok(len)) if len > 0 => RobotRead::Bytes { port, len },
+            (port, _) => {
+                match port {
+                    Port::Motion => self.motion = None,
+                    Port::State => self.state = None,
+                }
+                RobotRead::Closed { port }
+            }
+        }
+    }
+
+    /// The bytes of the last [`RobotRead::Bytes`] on `port`.
+    #[must_use]
+    pub fn bytes(&self, port: Port, len: usize) -> &[u8] {
+        let buf = match port {
+            Port::Motion => &self.motion_buf,
+            Port::State => &self.state_buf,
+        };
+        buf.get(..len).unwrap_or_default()
+    }
+
+    /// Writes one message to the motion port (the serial line) and flushes it. `Ok(false)`: there
+    /// is no motion stream any more (the message is dropped).
+    ///
+    /// # Errors
+    /// The write failed: the stream is dropped now, and the caller tells the link the port closed.
+    pub async fn write(&mut self, bytes: &[u8]) -> io::Result<bool> {
+        let Some(m) = self.motion.as_mut() else {
+            return Ok(false);
+        };
+        let result = match m.write_all(bytes).await {
+            Ok(()) => m.flush().await,
+            Err(e) => Err(e),
+        };
+        match result {
+            Ok(()) => Ok(true),
+            Err(e) => {
+                self.motion = None;
+                Err(e)
+            }
+        }
+    }
+
+    /// Shuts the motion stream down (TCP FIN) and drops both streams.
+    pub async fn shutdown(&mut self) {
+        if let Some(mut m) = self.motion.take() {
+            let _ = m.shutdown().await;
+        }
+        self.state = None;
+    }
+}
+
+async fn connect_one(
+    endpoint: &'static str,
+    addr: SocketAddr,
+    timeout: Duration,
+) -> Result<tokio::net::TcpStream, TransportError> {
+    let err = |source| TransportError::Connect {
+        endpoint,
+        addr: addr.to_string(),
+        source,
+    };
+    let stream = tokio::time::timeout(timeout, tokio::net::TcpStream::connect(addr))
+        .await
+        .map_err(|_| err(io::Error::new(io::ErrorKind::TimedOut, "connect timed out")))?
+        .map_err(err)?;
+    stream.set_nodelay(true).map_err(err)?;
+    Ok(stream)
 }
 
 /// Latest link state, published after every loop iteration.
@@ -102,10 +289,16 @@ impl FanucClient {
         M: AsyncRead + AsyncWrite + Unpin + Send + 'static,
         S: AsyncRead + AsyncWrite + Unpin + Send + 'static,
     {
+        let state = state.map(|s| -> Pin<Box<dyn RobotStream>> { Box::pin(s) });
+        Self::over(config, RobotIo::new(Box::pin(motion), state))
+    }
+
+    /// Drive a link over `io` (the streams [`RobotIo`] opened).
+    pub fn over(config: LinkConfig, io: RobotIo) -> Self {
         let (cmd_tx, cmd_rx) = mpsc::channel(64);
         let (ev_tx, ev_rx) = mpsc::channel(EVENT_CHANNEL_DEPTH);
         let (snap_tx, snap_rx) = watch::channel(Snapshot::default());
-        let task = tokio::spawn(drive(config, motion, state, cmd_rx, ev_tx, snap_tx));
+        let task = tokio::spawn(drive(config, io, cmd_rx, ev_tx, snap_tx));
         Self {
             commands: cmd_tx,
             events: ev_rx,
@@ -123,11 +316,8 @@ impl FanucClient {
         motion_addr: SocketAddr,
         state_addr: SocketAddr,
     ) -> Result<Self, TransportError> {
-        let motion = tokio::net::TcpStream::connect(motion_addr).await?;
-        motion.set_nodelay(true)?;
-        let state = tokio::net::TcpStream::connect(state_addr).await?;
-        state.set_nodelay(true)?;
-        Ok(Self::spawn(config, motion, Some(state)))
+        let io = RobotIo::connect_tcp(motion_addr, state_addr, CONNECT_TIMEOUT).await?;
+        Ok(Self::over(config, io))
     }
 
     /// Drive a link over one serial line carrying motion and state frames.
@@ -144,9 +334,7 @@ impl FanucClient {
         path: &str,
         baud_rate: u32,
     ) -> Result<Self, TransportError> {
-        use tokio_serial::SerialPortBuilderExt;
-        let line = tokio_serial::new(path, baud_rate).open_native_async()?;
-        Ok(Self::from_serial(config, line))
+        Ok(Self::over(config, RobotIo::open_serial(path, baud_rate)?))
     }
 
     /// Send a move (see [`Link::send_move`]); returns its seq.
@@ -250,34 +438,23 @@ async fn read_some<S: AsyncRead + Unpin>(
     }
 }
 
-async fn drive<M, S>(
+async fn drive(
     config: LinkConfig,
-    motion: M,
-    state: Option<S>,
+    mut io: RobotIo,
     mut commands: mpsc::Receiver<Command>,
     events: mpsc::Sender<Event>,
     snapshot: watch::Sender<Snapshot>,
-) where
-    M: AsyncRead + AsyncWrite + Unpin + Send + 'static,
-    S: AsyncRead + AsyncWrite + Unpin + Send + 'static,
-{
+) {
     let epoch = Instant::now();
     let now = || epoch.elapsed();
     let mut link = Link::new(config, now());
-    let mut motion = Some(motion);
-    let mut state = state;
-    let mut motion_buf = vec![0_u8; 4096];
-    let mut state_buf = vec![0_u8; 4096];
     let mut dropped = 0_u64;
     loop {
         if now() >= link.poll_timeout() {
             link.handle_timeout(now());
         }
         while let Some(bytes) = link.poll_transmit() {
-            let Some(m) = motion.as_mut() else { continue };
-            let ok = m.write_all(&bytes).await.is_ok() && m.flush().await.is_ok();
-            if !ok {
-                motion = None;
+            if io.write(&bytes).await.is_err() {
                 link.handle_disconnect(now(), Port::Motion);
             }
         }
@@ -296,19 +473,9 @@ async fn drive<M, S>(
         });
         let deadline = epoch + link.poll_timeout();
         tokio::select! {
-            read = read_some(&mut motion, &mut motion_buf) => match read {
-                Ok(n) if n > 0 => link.handle_bytes(now(), Port::Motion, motion_buf.get(..n).unwrap_or_default()),
-                _ => {
-                    motion = None;
-                    link.handle_disconnect(now(), Port::Motion);
-                }
-            },
-            read = read_some(&mut state, &mut state_buf) => match read {
-                Ok(n) if n > 0 => link.handle_bytes(now(), Port::State, state_buf.get(..n).unwrap_or_default()),
-                _ => {
-                    state = None;
-                    link.handle_disconnect(now(), Port::State);
-                }
+            read = io.read() => match read {
+                RobotRead::Bytes { port, len } => link.handle_bytes(now(), port, io.bytes(port, len)),
+                RobotRead::Closed { port } => link.handle_disconnect(now(), port),
             },
             () = tokio::time::sleep_until(deadline) => link.handle_timeout(now()),
             command = commands.recv() => match command {

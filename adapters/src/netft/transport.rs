@@ -1,5 +1,7 @@
-//! The tokio transport: configuration discovery (HTTP, TCP fallback, override), a UDP socket with a
-//! large receive buffer, and one receive task that drains every datagram into the pure [`Link`].
+//! The tokio transport: configuration discovery (HTTP, TCP fallback, override), the RDT socket
+//! ([`RdtSocket`]: a large receive buffer, drain-all receive, send) that the real-time runner and
+//! the standalone [`NetFtStream`] both use, and the stream's receive task, which drains every
+//! datagram into the pure [`Link`].
 //!
 //! Run-loop contract: the task `select!`s over the command channel, the socket and the link's next
 //! deadline; on readiness it drains the socket (bounded batch) before looking at anything else; every
@@ -22,6 +24,10 @@ use tokio::time::Instant;
 use super::config::{ConfigError, DeviceConfig, parse_netftapi2};
 use super::link::{Link, LinkConfig, LinkCounters, LinkEvent, LinkState, Sample};
 use super::wire::{self, CalInfo, ForceUnit, RdtCommand, Status, TcpCommand, TorqueUnit};
+
+/// Most datagrams one drain reads before the loop looks at anything else (the runner's and the
+/// stream's default): 256 datagrams of 40 records stay inside the link's default event queue.
+pub const DRAIN_BATCH_MAX: usize = 256;
 
 /// Transport configuration.
 #[derive(Debug, Clone, PartialEq)]
@@ -68,7 +74,7 @@ impl TransportConfig {
             link: LinkConfig::default(),
             record_capacity: 1 << 16,
             event_capacity: 1024,
-            drain_batch_max: 4096,
+            drain_batch_max: DRAIN_BATCH_MAX,
         }
     }
 }
@@ -277,6 +283,122 @@ pub fn rdt_socket(
     Ok((udp, granted))
 }
 
+/// What an [`RdtSocket`] counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SocketCounters {
+    /// Datagrams received.
+    pub datagrams: u64,
+    /// ICMP port-unreachable reports (the box's port closed: a reboot, another client).
+    pub connection_refused: u64,
+    /// Other receive and send errors.
+    pub socket_errors: u64,
+    /// The most datagrams one [`RdtSocket::drain`] read.
+    pub max_drain_batch: usize,
+}
+
+/// The RDT socket as palpate drives it, the one receive and send path of the runner and of
+/// [`NetFtStream`]: set up by [`rdt_socket`], woken by [`RdtSocket::readable`], then drained of every
+/// queued datagram (up to a bound, so that nothing else starves) before anything else runs.
+#[derive(Debug)]
+pub struct RdtSocket {
+    sock: UdpSocket,
+    buf: Vec<u8>,
+    granted_rcvbuf_bytes: usize,
+    drain_batch_max: usize,
+    counters: SocketCounters,
+}
+
+impl RdtSocket {
+    /// Opens the socket to `box_addr` with `rcvbuf_bytes` of receive buffer requested; one drain
+    /// reads at most `drain_batch_max` datagrams.
+    ///
+    /// # Errors
+    /// A socket setup step failed ([`TransportError::Socket`] names it).
+    pub fn open(
+        box_addr: SocketAddr,
+        rcvbuf_bytes: usize,
+        drain_batch_max: usize,
+    ) -> Result<Self, TransportError> {
+        let (sock, granted_rcvbuf_bytes) = rdt_socket(box_addr, rcvbuf_bytes)?;
+        Ok(Self {
+            sock,
+            buf: vec![0; RECV_BUF_BYTES],
+            granted_rcvbuf_bytes,
+            drain_batch_max: drain_batch_max.max(1),
+            counters: SocketCounters::default(),
+        })
+    }
+
+    /// The granted `SO_RCVBUF`, bytes.
+    #[must_use]
+    pub const fn granted_rcvbuf_bytes(&self) -> usize {
+        self.granted_rcvbuf_bytes
+    }
+
+    /// The local address.
+    ///
+    /// # Errors
+    /// The OS could not say.
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        self.sock.local_addr()
+    }
+
+    /// What the socket counted so far.
+    #[must_use]
+    pub const fn counters(&self) -> &SocketCounters {
+        &self.counters
+    }
+
+    /// Waits until a datagram (or an error report) can be read. Cancel-safe: for `select!`.
+    ///
+    /// # Errors
+    /// The socket failed.
+    pub async fn readable(&self) -> io::Result<()> {
+        self.sock.readable().await
+    }
+
+    /// Reads every datagram queued now (at most the batch bound), handing each to `f`; returns how
+    /// many. Port-unreachable reports are counted and skipped; another error ends the drain.
+    pub fn drain(&mut self, mut f: impl FnMut(&[u8])) -> usize {
+        let mut batch = 0;
+        while batch < self.drain_batch_max {
+            match self.sock.try_recv(&mut self.buf) {
+                Ok(n) => {
+                    batch += 1;
+                    self.counters.datagrams += 1;
+                    f(self.buf.get(..n).unwrap_or_default());
+                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {
+                    self.counters.connection_refused += 1;
+                }
+                Err(e) => {
+                    self.counters.socket_errors += 1;
+                    tracing::debug!(error = %e, "RDT receive failed");
+                    break;
+                }
+            }
+        }
+        self.counters.max_drain_batch = self.counters.max_drain_batch.max(batch);
+        batch
+    }
+
+    /// Sends one request to the box; a failure is counted (the link's retries and staleness
+    /// watchdog handle the consequences).
+    pub async fn send(&mut self, request: &[u8]) {
+        match self.sock.send(request).await {
+            Ok(_) => {}
+            Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {
+                self.counters.connection_refused += 1;
+            }
+            Err(e) => {
+                self.counters.socket_errors += 1;
+                tracing::debug!(error = %e, "RDT send failed");
+            }
+        }
+    }
+}
+
 /// What the transport knows about the connection.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Diagnostics {
@@ -359,7 +481,8 @@ impl NetFtStream {
             tracing::warn!(runstat = %rs, "box reports a non-healthy runstat");
         }
         let box_addr = SocketAddr::new(cfg.box_ip, cfg.rdt_port);
-        let (sock, granted) = rdt_socket(box_addr, cfg.rcvbuf_bytes)?;
+        let sock = RdtSocket::open(box_addr, cfg.rcvbuf_bytes, cfg.drain_batch_max)?;
+        let granted = sock.granted_rcvbuf_bytes();
         let local_addr = sock.local_addr().map_err(|source| TransportError::Socket {
             step: "local_addr",
             source,
@@ -405,7 +528,6 @@ impl NetFtStream {
             events: ev_tx,
             diag_tx,
             diag: diag0,
-            drain_batch_max: cfg.drain_batch_max.max(1),
             rate_window_start: Duration::ZERO,
             rate_window_count: 0,
             last_publish: Duration::ZERO,
@@ -530,7 +652,7 @@ impl NetFtStream {
 }
 
 struct Task {
-    sock: UdpSocket,
+    sock: RdtSocket,
     link: Link,
     epoch: Instant,
     cmd: mpsc::Receiver<Command>,
@@ -539,7 +661,6 @@ struct Task {
     events: mpsc::Sender<LinkEvent>,
     diag_tx: watch::Sender<Diagnostics>,
     diag: Diagnostics,
-    drain_batch_max: usize,
     rate_window_start: Duration,
     rate_window_count: u64,
     last_publish: Duration,
@@ -554,16 +675,7 @@ impl Task {
 
     async fn flush_transmit(&mut self) {
         while let Some(req) = self.link.poll_transmit() {
-            match self.sock.send(&req).await {
-                Ok(_) => {}
-                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {
-                    self.diag.connection_refused += 1
-                }
-                Err(e) => {
-                    self.diag.socket_errors += 1;
-                    tracing::debug!(error = %e, "RDT send failed");
-                }
-            }
+            self.sock.send(&req).await;
         }
     }
 
@@ -602,6 +714,10 @@ impl Task {
             self.rate_window_count = 0;
         }
         self.diag.counters = *self.link.counters();
+        let socket = self.sock.counters();
+        self.diag.connection_refused = socket.connection_refused;
+        self.diag.socket_errors = socket.socket_errors;
+        self.diag.max_drain_batch = socket.max_drain_batch;
         self.diag.state = self.link.state();
         self.diag.last_status = self.link.last_status();
         self.diag.last_status_text = self.diag.last_status.to_string();
@@ -622,7 +738,6 @@ impl Task {
     }
 
     async fn run(mut self) {
-        let mut buf = vec![0u8; RECV_BUF_BYTES];
         let now = self.now();
         self.link.start(now);
         loop {
@@ -662,37 +777,16 @@ impl Task {
                         Some(Command::Restart) => self.link.start(now),
                     }
                 }
-                r = self.sock.recv(&mut buf) => {
-                    let mut batch = 0usize;
-                    let mut result = r;
-                    loop {
-                        match result {
-                            Ok(n) => {
-                                let now = self.now();
-                                let data = buf.get(..n).unwrap_or(&[]);
-                                // Malformed datagrams are counted by the link.
-                                let _ = self.link.handle_datagram(now, data);
-                                batch += 1;
-                                if self.link.pending_events() >= 1024 {
-                                    self.drain_events();
-                                }
-                            }
-                            Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
-                            Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {
-                                self.diag.connection_refused += 1;
-                            }
-                            Err(e) => {
-                                self.diag.socket_errors += 1;
-                                tracing::debug!(error = %e, "RDT receive failed");
-                                break;
-                            }
-                        }
-                        if batch >= self.drain_batch_max {
-                            break;
-                        }
-                        result = self.sock.try_recv(&mut buf);
+                r = self.sock.readable() => {
+                    if let Err(e) = r {
+                        tracing::debug!(error = %e, "RDT socket");
                     }
-                    self.diag.max_drain_batch = self.diag.max_drain_batch.max(batch);
+                    let epoch = self.epoch;
+                    let link = &mut self.link;
+                    self.sock.drain(|data| {
+                        // Malformed datagrams are counted by the link.
+                        let _ = link.handle_datagram(epoch.elapsed(), data);
+                    });
                     self.drain_events();
                     let now = self.now();
                     self.link.handle_timeout(now);

@@ -16,18 +16,16 @@ pub mod stats;
 
 use std::io;
 use std::net::SocketAddr;
-use std::pin::Pin;
 use std::time::Duration;
 
 use adapters::fanuc::link::{Link as FanucLink, Port};
+use adapters::fanuc::transport::{RobotIo, RobotRead, TransportError as FanucTransportError};
 use adapters::fanuc::wire::{CartState, RobotStatus};
 use adapters::netft::config::DeviceConfig;
 use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
-use adapters::netft::transport::{TransportConfig, discover_config, rdt_socket};
+use adapters::netft::transport::{DRAIN_BATCH_MAX, RdtSocket, TransportConfig, discover_config};
 use controller::{Event, Mode, Phase};
 use serde::Serialize;
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
-use tokio::net::{TcpStream, UdpSocket};
 use tokio::time::Instant;
 
 use crate::host::session::{
@@ -44,14 +42,8 @@ pub use crate::host::INTERRUPT_REASON;
 
 /// How long the retract may take after Ctrl-C before the runner latches a stop and gives up.
 pub const INTERRUPT_RETRACT_S: f64 = 20.0;
-/// Largest number of datagrams read in one batch before the loop looks at anything else.
-const DRAIN_BATCH_MAX: usize = 256;
-
 /// A byte stream to the robot (TCP or serial).
-pub trait RobotStream: AsyncRead + AsyncWrite + Unpin + Send {}
-impl<T: AsyncRead + AsyncWrite + Unpin + Send> RobotStream for T {}
-
-type BoxedStream = Pin<Box<dyn RobotStream>>;
+pub use adapters::fanuc::transport::RobotStream;
 
 /// Why the runner could not connect or run.
 #[derive(Debug, thiserror::Error)]
@@ -92,9 +84,8 @@ enum Wake {
 }
 
 enum Read {
-    Udp(io::Result<usize>),
-    Motion(io::Result<usize>),
-    State(io::Result<usize>),
+    Datagrams,
+    Robot(RobotRead),
     Timer,
     Interrupt,
 }
@@ -103,14 +94,9 @@ enum Read {
 pub struct Connection {
     epoch: Instant,
     host: Host,
-    motion: Option<Pin<Box<dyn RobotStream>>>,
-    state: Option<Pin<Box<dyn RobotStream>>>,
-    udp: UdpSocket,
+    robot: RobotIo,
+    rdt: RdtSocket,
     device: DeviceConfig,
-    rcvbuf_granted_bytes: usize,
-    motion_buf: Vec<u8>,
-    state_buf: Vec<u8>,
-    udp_buf: Vec<u8>,
     sigint: Option<tokio::signal::unix::Signal>,
     stats: LoopStats,
     last_arrival: Option<Instant>,
@@ -196,16 +182,6 @@ impl Progress for NoProgress {
     fn phase(&mut self, _mode: Mode, _phase: Phase, _elapsed: Duration) {}
 }
 
-async fn read_opt(
-    stream: &mut Option<Pin<Box<dyn RobotStream>>>,
-    buf: &mut [u8],
-) -> io::Result<usize> {
-    match stream.as_mut() {
-        Some(s) => s.read(buf).await,
-        None => std::future::pending().await,
-    }
-}
-
 async fn interrupt(sig: &mut Option<tokio::signal::unix::Signal>) {
     match sig.as_mut() {
         Some(s) => {
@@ -215,24 +191,6 @@ async fn interrupt(sig: &mut Option<tokio::signal::unix::Signal>) {
         }
         None => std::future::pending().await,
     }
-}
-
-async fn connect_tcp(
-    endpoint: &'static str,
-    addr: SocketAddr,
-    timeout: Duration,
-) -> Result<TcpStream, RunnerError> {
-    let err = |source| RunnerError::Connect {
-        endpoint,
-        addr: addr.to_string(),
-        source,
-    };
-    let stream = tokio::time::timeout(timeout, TcpStream::connect(addr))
-        .await
-        .map_err(|_| err(io::Error::new(io::ErrorKind::TimedOut, "connect timed out")))?
-        .map_err(err)?;
-    stream.set_nodelay(true).map_err(err)?;
-    Ok(stream)
 }
 
 pub(crate) fn mode_name(mode: Mode) -> &'static str {
@@ -247,21 +205,27 @@ impl Connection {
     /// or TCP READCALINFO, then the RDT socket) and starts the RDT stream. Nothing moves.
     pub async fn connect(cell: &CellConfig) -> Result<Self, RunnerError> {
         let timeout = Duration::from_millis(cell.fanuc.connect_timeout_ms);
-        let (motion, state): (BoxedStream, Option<BoxedStream>) = if cell.fanuc.serial.is_empty() {
-            let motion = connect_tcp("fanuc-motion", cell.fanuc.motion, timeout).await?;
-            let state = connect_tcp("fanuc-state", cell.fanuc.state, timeout).await?;
-            (Box::pin(motion), Some(Box::pin(state)))
+        let robot = if cell.fanuc.serial.is_empty() {
+            RobotIo::connect_tcp(cell.fanuc.motion, cell.fanuc.state, timeout).await
         } else {
-            use tokio_serial::SerialPortBuilderExt;
-            let line = tokio_serial::new(&cell.fanuc.serial, cell.fanuc.baud_rate)
-                .open_native_async()
-                .map_err(|e| RunnerError::Connect {
-                    endpoint: "fanuc-serial",
-                    addr: cell.fanuc.serial.clone(),
-                    source: io::Error::other(e.to_string()),
-                })?;
-            (Box::pin(line), None)
-        };
+            RobotIo::open_serial(&cell.fanuc.serial, cell.fanuc.baud_rate)
+        }
+        .map_err(|e| match e {
+            FanucTransportError::Connect {
+                endpoint,
+                addr,
+                source,
+            } => RunnerError::Connect {
+                endpoint,
+                addr,
+                source,
+            },
+            other => RunnerError::Connect {
+                endpoint: "fanuc",
+                addr: cell.fanuc.motion.to_string(),
+                source: io::Error::other(other.to_string()),
+            },
+        })?;
         let mut transport = TransportConfig::new(cell.netft.box_ip);
         transport.rdt_port = cell.netft.rdt_port;
         transport.tcp_port = cell.netft.tcp_port;
@@ -269,9 +233,10 @@ impl Connection {
         transport.rcvbuf_bytes = cell.netft.rcvbuf_bytes;
         transport.config_timeout = Duration::from_millis(cell.netft.config_timeout_ms);
         let device = discover_config(&transport).await?;
-        let (udp, granted) = rdt_socket(
+        let rdt = RdtSocket::open(
             SocketAddr::new(cell.netft.box_ip, cell.netft.rdt_port),
             cell.netft.rcvbuf_bytes,
+            DRAIN_BATCH_MAX,
         )?;
         let epoch = Instant::now();
         let netft = NetftLink::new(NetftLinkConfig {
@@ -293,14 +258,9 @@ impl Connection {
         Ok(Self {
             epoch,
             host,
-            motion: Some(motion),
-            state,
-            udp,
+            robot,
+            rdt,
             device,
-            rcvbuf_granted_bytes: granted,
-            motion_buf: vec![0; 4096],
-            state_buf: vec![0; 4096],
-            udp_buf: vec![0; 65_536],
             sigint,
             stats: LoopStats::default(),
             last_arrival: None,
@@ -332,76 +292,47 @@ impl Connection {
         let read = tokio::select! {
             biased;
             () = interrupt(&mut self.sigint) => Read::Interrupt,
-            r = self.udp.recv(&mut self.udp_buf) => Read::Udp(r),
-            r = read_opt(&mut self.motion, &mut self.motion_buf) => Read::Motion(r),
-            r = read_opt(&mut self.state, &mut self.state_buf) => Read::State(r),
+            r = self.rdt.readable() => {
+                if let Err(e) = r {
+                    tracing::debug!(error = %e, "RDT socket");
+                }
+                Read::Datagrams
+            }
+            r = self.robot.read() => Read::Robot(r),
             () = tokio::time::sleep_until(sleep_until) => Read::Timer,
         };
         match read {
             Read::Interrupt => Wake::Interrupt,
             Read::Timer => Wake::Timer,
-            Read::Udp(first) => {
+            Read::Datagrams => {
                 let arrived = Instant::now();
                 if let Some(last) = self.last_arrival.replace(arrived) {
                     self.stats
                         .datagram_gap(arrived.saturating_duration_since(last));
                 }
-                let mut result = first;
-                let mut batch = 0;
-                loop {
-                    match result {
-                        Ok(n) => {
-                            let now = self.now();
-                            let bytes = self.udp_buf.get(..n).unwrap_or_default();
-                            self.host.handle_sensor_datagram(now, bytes, sink);
-                            self.stats.datagrams += 1;
-                        }
-                        Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
-                        Err(e) => {
-                            // ConnectionRefused (the box's port closed) and the like: the link's
-                            // staleness watchdog and start retries handle the consequences.
-                            self.stats.socket_errors += 1;
-                            tracing::debug!(error = %e, "RDT receive");
-                            break;
-                        }
-                    }
-                    batch += 1;
-                    if batch >= DRAIN_BATCH_MAX {
-                        break;
-                    }
-                    result = self.udp.try_recv(&mut self.udp_buf);
-                }
+                let epoch = self.epoch;
+                let host = &mut self.host;
+                let before = *self.rdt.counters();
+                let batch = self
+                    .rdt
+                    .drain(|bytes| host.handle_sensor_datagram(epoch.elapsed(), bytes, sink));
+                let after = self.rdt.counters();
+                self.stats.datagrams += after.datagrams - before.datagrams;
+                self.stats.socket_errors += (after.socket_errors - before.socket_errors)
+                    + (after.connection_refused - before.connection_refused);
                 self.stats.max_drain_batch = self.stats.max_drain_batch.max(batch);
                 Wake::Datagrams { arrived }
             }
-            Read::Motion(r) => {
-                self.robot_bytes(sink, Port::Motion, r);
-                Wake::Robot
-            }
-            Read::State(r) => {
-                self.robot_bytes(sink, Port::State, r);
-                Wake::Robot
-            }
-        }
-    }
-
-    fn robot_bytes(&mut self, sink: &mut dyn TraceSink, port: Port, read: io::Result<usize>) {
-        let now = self.now();
-        match read {
-            Ok(n) if n > 0 => {
-                let buf = match port {
-                    Port::Motion => &self.motion_buf,
-                    Port::State => &self.state_buf,
-                };
-                let bytes = buf.get(..n).unwrap_or_default();
-                self.host.handle_robot_bytes(now, port, bytes, sink);
-            }
-            _ => {
-                match port {
-                    Port::Motion => self.motion = None,
-                    Port::State => self.state = None,
+            Read::Robot(read) => {
+                let now = self.now();
+                match read {
+                    RobotRead::Bytes { port, len } => {
+                        self.host
+                            .handle_robot_bytes(now, port, self.robot.bytes(port, len), sink);
+                    }
+                    RobotRead::Closed { port } => self.host.handle_robot_closed(now, port, sink),
                 }
-                self.host.handle_robot_closed(now, port, sink);
+                Wake::Robot
             }
         }
     }
@@ -409,22 +340,14 @@ impl Connection {
     /// Writes what the host transmits.
     async fn flush(&mut self, sink: &mut dyn TraceSink) {
         while let Some(bytes) = self.host.poll_robot_transmit(self.now(), sink) {
-            let Some(m) = self.motion.as_mut() else {
-                continue;
-            };
-            let ok = m.write_all(&bytes).await.is_ok() && m.flush().await.is_ok();
-            if !ok {
+            if self.robot.write(&bytes).await.is_err() {
                 // The stream is gone: the host sees the motion port close.
-                self.motion = None;
                 let now = self.now();
                 self.host.handle_robot_closed(now, Port::Motion, sink);
             }
         }
         while let Some(request) = self.host.poll_sensor_transmit(self.now(), sink) {
-            if let Err(e) = self.udp.send(&request).await {
-                self.stats.socket_errors += 1;
-                tracing::debug!(error = %e, "RDT send");
-            }
+            self.rdt.send(&request).await;
         }
     }
 
@@ -476,7 +399,7 @@ impl Connection {
         let state: Option<CartState> = fanuc.latest_state().map(|(_, s)| s);
         ProbeReport {
             netft_config: self.device.clone(),
-            rcvbuf_granted_bytes: self.rcvbuf_granted_bytes,
+            rcvbuf_granted_bytes: self.rdt.granted_rcvbuf_bytes(),
             samples,
             sample_rate_hz: if elapsed.as_secs_f64() > 0.0 {
                 samples as f64 / elapsed.as_secs_f64()
@@ -608,9 +531,7 @@ impl Connection {
         let now = self.now();
         self.host.stop_sensor(now);
         self.flush(sink).await;
-        if let Some(mut m) = self.motion.take() {
-            let _ = m.shutdown().await;
-        }
+        self.robot.shutdown().await;
         self.stats
     }
 
