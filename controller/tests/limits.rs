@@ -1,0 +1,808 @@
+//! Safety rules at their boundaries, each driven by hand on a small bench: the depth limit and the floor (as
+//! commanded and as reported by the robot), the force limit, the contact threshold, which force samples count,
+//! the robot-reply watchdog, and how a palpation iteration holds once it met its target or was refused a step.
+//!
+//! The bench is a tissue `F = k·d^1.5` below `surface_z_mm`, a robot that completes every move `move_ms` after it
+//! is commanded (acknowledging it at once, or not at all), and a sensor that samples once per millisecond.
+//! Unlike `common::run` it lets a test stop anywhere and inject one input of its choice.
+
+use controller::{
+    ArFeedback, Command, Config, Controller, EndReason, Event, Input, IterationRecord, Mode,
+    MoveKind, Outcome, Output, Phase, Timestamp, Warning,
+};
+
+const EPS: f64 = 1e-9;
+
+struct Bench {
+    c: Controller,
+    now_ms: u64,
+    position: [f64; 3],
+    /// `(seq, target, done at ms)` of the move in flight.
+    in_flight: Option<(u32, [f64; 3], u64)>,
+    move_ms: u64,
+    /// Acknowledge every command at once.
+    ack: bool,
+    surface_z_mm: f64,
+    k_n_per_mm15: f64,
+    /// Report this force instead of the tissue's.
+    force_override: Option<f64>,
+    /// Stream a sample every millisecond.
+    sensor_on: bool,
+    outputs: Vec<(u64, Output)>,
+    /// Force samples sent to the controller (with the robot and the bench's own clock).
+    sent_samples: u64,
+}
+
+impl Bench {
+    fn new(cfg: Config, mode: Mode) -> Self {
+        Self::with_robot(cfg, mode, true, 10)
+    }
+
+    /// A bench whose robot acknowledges commands (or not) and takes `move_ms` for every move.
+    fn with_robot(cfg: Config, mode: Mode, ack: bool, move_ms: u64) -> Self {
+        let position = cfg.geometry.start_mm;
+        let c = Controller::new(cfg, mode, Timestamp::ZERO)
+            .unwrap_or_else(|e| panic!("config rejected: {e}"));
+        let mut b = Self {
+            c,
+            now_ms: 0,
+            position,
+            in_flight: None,
+            move_ms,
+            ack,
+            surface_z_mm: 0.0,
+            k_n_per_mm15: 1.0,
+            force_override: None,
+            sensor_on: true,
+            outputs: Vec::new(),
+            sent_samples: 0,
+        };
+        b.drain();
+        b
+    }
+
+    fn now(&self) -> Timestamp {
+        Timestamp::from_ms(self.now_ms)
+    }
+
+    fn drain(&mut self) {
+        while let Some(out) = self.c.poll() {
+            match &out {
+                Output::Command(Command::MoveTo { seq, target_mm, .. }) => {
+                    self.in_flight = Some((*seq, *target_mm, self.now_ms + self.move_ms));
+                    if self.ack {
+                        let seq = *seq;
+                        self.outputs.push((self.now_ms, out));
+                        self.c.handle(self.now(), Input::MoveAccepted { seq });
+                        continue;
+                    }
+                }
+                Output::Command(Command::Stop) => self.in_flight = None,
+                _ => {}
+            }
+            self.outputs.push((self.now_ms, out));
+        }
+    }
+
+    fn handle(&mut self, input: Input) {
+        self.c.handle(self.now(), input);
+        self.drain();
+    }
+
+    fn tissue_force(&self) -> f64 {
+        let d = self.surface_z_mm - self.position[2];
+        if d > 0.0 {
+            self.k_n_per_mm15 * d.powf(1.5)
+        } else {
+            0.0
+        }
+    }
+
+    /// Send one force sample stamped `sample_ms`.
+    fn sample_at(&mut self, sample_ms: u64, fz_n: f64) {
+        self.sent_samples += 1;
+        self.handle(Input::Force {
+            sample_time: Timestamp::from_ms(sample_ms),
+            fz_n,
+        });
+    }
+
+    /// One millisecond: the robot finishes a due move, the sensor samples, deadlines are delivered.
+    fn tick(&mut self) {
+        self.now_ms += 1;
+        if let Some((seq, target, at)) = self.in_flight
+            && at <= self.now_ms
+        {
+            self.in_flight = None;
+            self.position = target;
+            self.handle(Input::MoveDone { seq });
+        }
+        if self.sensor_on && !self.c.is_finished() {
+            let f = self.force_override.unwrap_or_else(|| self.tissue_force());
+            self.sample_at(self.now_ms, f);
+        }
+        self.c.handle_timeout(self.now());
+        self.drain();
+    }
+
+    /// Tick until `done` holds or the trial finishes, at most `max_ms`.
+    fn run_until(&mut self, max_ms: u64, done: impl Fn(&Self) -> bool) {
+        for _ in 0..max_ms {
+            if done(self) || self.c.is_finished() {
+                return;
+            }
+            self.tick();
+        }
+    }
+
+    fn run_to_end(&mut self, max_ms: u64) -> Outcome {
+        self.run_until(max_ms, |_| false);
+        self.outcome()
+            .unwrap_or_else(|| panic!("not finished after {max_ms} ms"))
+    }
+
+    fn outcome(&self) -> Option<Outcome> {
+        self.outputs.iter().find_map(|(_, o)| match o {
+            Output::Finished(out) => Some(out.clone()),
+            _ => None,
+        })
+    }
+
+    fn ending(&self) -> Option<EndReason> {
+        self.outputs.iter().find_map(|(_, o)| match o {
+            Output::Event(Event::Ending { reason, .. }) => Some(reason.clone()),
+            _ => None,
+        })
+    }
+
+    fn events(&self) -> impl Iterator<Item = &Event> + '_ {
+        self.outputs.iter().filter_map(|(_, o)| match o {
+            Output::Event(e) => Some(e),
+            _ => None,
+        })
+    }
+
+    fn moves(&self) -> Vec<([f64; 3], MoveKind)> {
+        self.outputs
+            .iter()
+            .filter_map(|(_, o)| match o {
+                Output::Command(Command::MoveTo {
+                    target_mm, kind, ..
+                }) => Some((*target_mm, *kind)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn iterations(&self) -> Vec<IterationRecord> {
+        self.events()
+            .filter_map(|e| match e {
+                Event::Iteration(r) => Some(r.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn contact_z(&self) -> f64 {
+        self.c
+            .contact_z_mm()
+            .unwrap_or_else(|| panic!("no contact yet"))
+    }
+
+    /// Run until the probe is in contact and nothing is in flight.
+    fn run_to_contact(&mut self) -> f64 {
+        self.run_until(5_000, |b| b.c.contact_z_mm().is_some());
+        self.contact_z()
+    }
+}
+
+/// Start 1 mm above a surface at z = 0, 0.25 mm approach steps. On the bench's stiff default tissue
+/// (k = 1 N/mm^1.5) the first approach target inside the tissue, z = −0.25 mm, is the contact.
+fn cfg() -> Config {
+    let mut c = Config::default();
+    c.geometry.start_mm = [0.0, 0.0, 1.0];
+    c.contact.approach_step_mm = 0.25;
+    c.limits.max_trial_s = 10.0;
+    c.autonomous.post_threshold_window_s = 2.0;
+    c
+}
+
+const CONTACT_Z: f64 = -0.25;
+const AUTO: Mode = Mode::Autonomous { threshold_kpa: 1e6 };
+
+fn assert_contact_z(b: &Bench) {
+    assert!(
+        (b.contact_z() - CONTACT_Z).abs() < EPS,
+        "contact at {} mm, the test assumes {CONTACT_Z}",
+        b.contact_z()
+    );
+}
+
+/// Every commanded non-retract target respects the floor and the depth limit below contact.
+fn assert_nothing_commanded_beyond(b: &Bench, floor_mm: f64, depth_limit_mm: f64) {
+    let cz = b.c.contact_z_mm();
+    for (target, kind) in b.moves() {
+        if kind == MoveKind::Retract {
+            continue;
+        }
+        assert!(
+            target[2] >= floor_mm - EPS,
+            "{kind:?} to z = {} below the floor {floor_mm}",
+            target[2]
+        );
+        if let Some(cz) = cz {
+            assert!(
+                cz - target[2] <= depth_limit_mm + EPS,
+                "{kind:?} to depth {} beyond {depth_limit_mm}",
+                cz - target[2]
+            );
+        }
+    }
+}
+
+// ---- positions reported by the robot ---------------------------------------------------------------------
+
+fn report(b: &mut Bench, z_mm: f64) {
+    b.handle(Input::RobotState {
+        position_mm: [0.0, 0.0, z_mm],
+        in_motion: false,
+    });
+}
+
+/// The robot's own position report is the second depth check: a robot that reports 6.6 mm below contact
+/// (depth limit 6 mm, tolerance 0.5 mm), far above the floor, ends the trial with a depth-limit ending.
+#[test]
+fn a_robot_reporting_beyond_the_depth_limit_below_contact_ends_the_trial() {
+    let mut b = Bench::new(cfg(), AUTO);
+    let cz = b.run_to_contact();
+    assert_contact_z(&b);
+    let z = cz - 6.6;
+    assert!(z > b.c.config().geometry.z_floor_mm + 1.0);
+    report(&mut b, z);
+    assert_eq!(b.ending(), Some(EndReason::DepthLimit { z_mm: z }));
+    assert_eq!(b.c.phase(), Phase::Retracting);
+}
+
+/// Reported positions within the depth limit plus the tolerance (6.5 mm below contact here), or above contact,
+/// are normal: the trial goes on.
+#[test]
+fn a_robot_reporting_within_the_depth_limit_and_its_tolerance_goes_on() {
+    let mut b = Bench::new(cfg(), AUTO);
+    let cz = b.run_to_contact();
+    for depth in [0.0, -1.0, 1.0, 3.0, 6.0, 6.2, 6.4, 6.5] {
+        report(&mut b, cz - depth);
+        assert_eq!(b.ending(), None, "report {depth} mm below contact");
+    }
+    assert_ne!(b.c.phase(), Phase::Retracting);
+}
+
+/// Below the floor the same tolerance applies: 0.5 mm below the floor is within it, 0.6 mm is not (before
+/// contact, so only the floor can end it).
+#[test]
+fn a_robot_reporting_below_the_floor_ends_the_trial_only_beyond_the_tolerance() {
+    let mut b = Bench::new(cfg(), AUTO);
+    let floor = b.c.config().geometry.z_floor_mm;
+    assert_eq!(b.c.contact_z_mm(), None);
+    for below in [0.0, 0.4, 0.5] {
+        report(&mut b, floor - below);
+        assert_eq!(b.ending(), None, "report {below} mm below the floor");
+    }
+    report(&mut b, floor - 0.6);
+    assert_eq!(
+        b.ending(),
+        Some(EndReason::DepthLimit { z_mm: floor - 0.6 })
+    );
+}
+
+// ---- force samples ---------------------------------------------------------------------------------------
+
+/// A force sample at exactly the force limit is allowed; one above it ends the trial at once.
+#[test]
+fn the_force_limit_ends_the_trial_only_above_the_limit() {
+    let mut b = Bench::new(cfg(), AUTO);
+    let limit = b.c.config().limits.force_limit_n;
+    b.run_until(30, |_| false);
+    b.sample_at(b.now_ms, limit);
+    assert_eq!(b.ending(), None);
+    b.sample_at(b.now_ms, limit + 1e-6);
+    assert_eq!(
+        b.ending(),
+        Some(EndReason::ForceLimit {
+            force_n: limit + 1e-6
+        })
+    );
+}
+
+/// Waiting for contact at the first approach step: the bench stops the sensor, so only the samples the test
+/// sends count.
+fn at_first_approach_step() -> Bench {
+    let mut b = Bench::new(cfg(), AUTO);
+    b.run_until(1_000, |b| {
+        b.moves().len() == 2 && b.in_flight.is_none() && b.c.phase() == Phase::Approaching
+    });
+    assert_eq!(b.moves()[1].1, MoveKind::Approach);
+    b.sensor_on = false;
+    b
+}
+
+fn contact_found(b: &Bench) -> bool {
+    b.events().any(|e| matches!(e, Event::ContactFound { .. }))
+}
+
+/// End the trial with a sensor fault (sensor off) and return the summary's (accepted, ignored) sample counts.
+fn sample_counts(mut b: Bench) -> (u64, u64) {
+    b.sensor_on = false;
+    b.handle(Input::SensorFault {
+        reason: "end".into(),
+    });
+    let o = b.run_to_end(1_000);
+    (o.summary.force_samples, o.summary.ignored_samples)
+}
+
+/// A sample stamped later than `now` is ignored: its force neither finds contact nor counts as accepted; the
+/// same force stamped `now` does.
+#[test]
+fn a_force_sample_from_the_future_is_ignored() {
+    let mut b = at_first_approach_step();
+    let before = b.sent_samples;
+    b.now_ms += 1;
+    b.sample_at(b.now_ms + 1, 1.0);
+    assert!(!contact_found(&b));
+    b.sample_at(b.now_ms, 1.0);
+    assert!(contact_found(&b));
+    let (accepted, ignored) = sample_counts(b);
+    assert_eq!((accepted, ignored), (before + 1, 1));
+}
+
+/// A sample older than the newest accepted one is ignored, whatever its force; a second sample with the same
+/// stamp as the newest is not out of order and counts.
+#[test]
+fn a_force_sample_older_than_the_newest_is_ignored() {
+    let mut b = at_first_approach_step();
+    let before = b.sent_samples;
+    b.now_ms += 2;
+    let newest = b.now_ms;
+    b.sample_at(newest, 0.0);
+    b.sample_at(newest - 1, 1.0);
+    b.sample_at(newest, 0.0);
+    assert!(!contact_found(&b));
+    let (accepted, ignored) = sample_counts(b);
+    assert_eq!((accepted, ignored), (before + 2, 1));
+}
+
+/// Before any sample was accepted, a buffered sample taken more than `sensor_stale_ms` (100 ms) before `now` is
+/// stale and ignored; one taken exactly 100 ms before is accepted, and being that old it ends the trial as
+/// stale at the next deadline check, with its age.
+#[test]
+fn a_force_sample_older_than_the_staleness_bound_is_ignored() {
+    let mut cfg = cfg();
+    cfg.limits.sensor_stale_ms = 100.0;
+    let start = Timestamp::from_ms(1_000);
+    let mut c = Controller::new(cfg, AUTO, start).unwrap_or_else(|e| panic!("{e}"));
+    let mut outputs: Vec<Output> = core::iter::from_fn(|| c.poll()).collect();
+    let Some(Output::Command(Command::MoveTo { seq, .. })) = outputs.pop() else {
+        panic!("no first move")
+    };
+    let now = Timestamp::from_ms(1_050);
+    c.handle(now, Input::MoveDone { seq });
+    for sample_ms in [949, 950] {
+        c.handle(
+            now,
+            Input::Force {
+                sample_time: Timestamp::from_ms(sample_ms),
+                fz_n: 0.0,
+            },
+        );
+    }
+    c.handle_timeout(now);
+    let outputs: Vec<Output> = core::iter::from_fn(|| c.poll()).collect();
+    let ending = outputs.iter().find_map(|o| match o {
+        Output::Event(Event::Ending { reason, .. }) => Some(reason.clone()),
+        _ => None,
+    });
+    assert_eq!(
+        ending,
+        Some(EndReason::SensorStale {
+            age_ms: Some(100.0)
+        })
+    );
+    let Some(Output::Command(Command::MoveTo { seq, .. })) = outputs.last() else {
+        panic!("no retract: {outputs:?}")
+    };
+    c.handle(Timestamp::from_ms(1_060), Input::MoveDone { seq: *seq });
+    let summary = core::iter::from_fn(|| c.poll())
+        .find_map(|o| match o {
+            Output::Finished(o) => Some(o.summary),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("not finished"));
+    assert_eq!((summary.force_samples, summary.ignored_samples), (1, 1));
+}
+
+/// The summary counts every accepted and every ignored sample: a streaming sensor (one sample per ms) plus a
+/// known number of future-stamped samples.
+#[test]
+fn the_summary_counts_every_accepted_and_every_ignored_sample() {
+    let mut b = Bench::new(cfg(), AUTO);
+    b.run_until(200, |_| false);
+    for _ in 0..7 {
+        b.sample_at(b.now_ms + 10, 0.0);
+    }
+    b.run_until(50, |_| false);
+    let sent = b.sent_samples;
+    let (accepted, ignored) = sample_counts(b);
+    assert_eq!(ignored, 7);
+    assert_eq!(accepted, sent - 7);
+    assert!(accepted >= 250);
+}
+
+// ---- contact ---------------------------------------------------------------------------------------------
+
+/// Contact needs a fresh force *above* `contact.threshold_n`: exactly the threshold takes another approach
+/// step; a little more is contact, at the confirmed approach target.
+#[test]
+fn contact_needs_a_force_above_the_threshold() {
+    let mut b = at_first_approach_step();
+    let threshold = b.c.config().contact.threshold_n;
+    b.now_ms += 1;
+    b.sample_at(b.now_ms, threshold);
+    assert!(!contact_found(&b));
+    assert_eq!(b.moves().len(), 3, "one more approach step");
+    assert_eq!(b.moves()[2].1, MoveKind::Approach);
+    let (seq, target, _) = b.in_flight.unwrap_or_else(|| panic!("no step in flight"));
+    b.now_ms += 10;
+    b.position = target;
+    b.in_flight = None;
+    b.handle(Input::MoveDone { seq });
+    b.now_ms += 1;
+    b.sample_at(b.now_ms, threshold + 1e-6);
+    assert!(contact_found(&b));
+    assert!((b.contact_z() - target[2]).abs() < EPS);
+}
+
+// ---- the robot-reply watchdog ----------------------------------------------------------------------------
+
+/// Once the robot accepts the move in flight, only the move timeout bounds it: a move that takes 800 ms (reply
+/// timeout 500 ms, move timeout 10 s) completes normally.
+#[test]
+fn an_accepted_move_may_take_longer_than_the_reply_timeout() {
+    let mut b = Bench::with_robot(cfg(), AUTO, true, 800);
+    b.run_until(2_000, |b| b.moves().len() >= 3);
+    assert_eq!(b.ending(), None);
+    assert_eq!(b.c.phase(), Phase::Approaching);
+}
+
+/// An acknowledgement that quotes another command does not count for the move in flight: without its own
+/// acknowledgement the reply timeout ends the trial.
+#[test]
+fn an_acknowledgement_of_another_command_does_not_stop_the_reply_watchdog() {
+    let mut b = Bench::with_robot(cfg(), AUTO, false, 800);
+    let seq =
+        b.c.in_flight()
+            .unwrap_or_else(|| panic!("nothing in flight"));
+    b.handle(Input::MoveAccepted { seq: seq + 1 });
+    b.run_until(700, |b| b.ending().is_some());
+    assert_eq!(b.ending(), Some(EndReason::RobotTimeout { seq }));
+    assert_eq!(b.now_ms, 500);
+}
+
+// ---- seeding and the command checks ----------------------------------------------------------------------
+
+/// A floor 0.3 mm below contact leaves room for one 0.25 mm seeding step only: the second is refused, never
+/// commanded, and the trial ends with a floor ending naming the refused target.
+#[test]
+fn seeding_that_would_pass_the_floor_ends_the_trial_without_commanding_it() {
+    let mut c = cfg();
+    c.geometry.z_floor_mm = CONTACT_Z - 0.3;
+    let floor = c.geometry.z_floor_mm;
+    let mut b = Bench::new(c, AUTO);
+    b.run_to_end(5_000);
+    assert_contact_z(&b);
+    assert_eq!(
+        b.ending(),
+        Some(EndReason::FloorReached {
+            z_mm: CONTACT_Z - 0.5
+        })
+    );
+    let seeds = b.moves().iter().filter(|m| m.1 == MoveKind::Seed).count();
+    assert_eq!(seeds, 1);
+    assert_nothing_commanded_beyond(&b, floor, 6.0);
+}
+
+/// The floor and the depth limit are inclusive: a floor exactly at the seeded depth (2 × 0.25 mm below
+/// contact) lets the loop start and the probe work there, never deeper.
+#[test]
+fn the_probe_may_work_exactly_at_the_floor() {
+    let mut c = cfg();
+    c.geometry.z_floor_mm = CONTACT_Z - 0.5;
+    c.ar.c = 0.1;
+    let floor = c.geometry.z_floor_mm;
+    let mut b = Bench::new(c, AUTO);
+    let o = b.run_to_end(20_000);
+    assert_contact_z(&b);
+    assert_eq!(o.reason, EndReason::MaxDuration);
+    assert!(o.summary.iterations > 10);
+    assert!((o.summary.max_depth_mm - 0.5).abs() < EPS);
+    assert!(b.moves().iter().any(|m| m.1 == MoveKind::Lateral));
+    assert_nothing_commanded_beyond(&b, floor, 6.0);
+}
+
+/// A depth limit equal to the seeded depth (0.5 mm) is reachable: seeding ends exactly at the limit, and the
+/// lateral moves while holding there are commanded.
+#[test]
+fn the_probe_may_work_exactly_at_the_depth_limit() {
+    let mut c = cfg();
+    c.limits.depth_limit_mm = 0.5;
+    c.static_indentation.depth_mm = 0.5;
+    c.ar.c = 0.1;
+    let floor = c.geometry.z_floor_mm;
+    let mut b = Bench::new(c, AUTO);
+    let o = b.run_to_end(20_000);
+    assert_eq!(o.reason, EndReason::MaxDuration);
+    assert!((o.summary.max_depth_mm - 0.5).abs() < EPS);
+    assert!(o.summary.limited_steps > 0);
+    let lateral_at_limit = b
+        .moves()
+        .iter()
+        .any(|(t, k)| *k == MoveKind::Lateral && (b.contact_z() - t[2] - 0.5).abs() < EPS);
+    assert!(lateral_at_limit);
+    assert_nothing_commanded_beyond(&b, floor, 0.5);
+}
+
+// ---- palpation steps -------------------------------------------------------------------------------------
+
+fn warnings(b: &Bench) -> Vec<Warning> {
+    b.events()
+        .filter_map(|e| match e {
+            Event::Warning { warning, .. } => Some(warning.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// While palpating, a step that would pass the floor (1 mm below contact here, above the 6 mm depth limit) is
+/// refused and reported as a depth-limit hold naming the refused depth; the probe stays at the floor.
+#[test]
+fn a_palpation_step_below_the_floor_is_refused_and_reported() {
+    let mut c = cfg();
+    c.geometry.z_floor_mm = CONTACT_Z - 1.0;
+    // A target force (≈ 66.7 · c) the tissue never gives above the floor.
+    c.ar.c = 0.1;
+    let floor = c.geometry.z_floor_mm;
+    let mut b = Bench::new(c, AUTO);
+    let o = b.run_to_end(20_000);
+    assert_contact_z(&b);
+    assert_nothing_commanded_beyond(&b, floor, 6.0);
+    assert!((o.summary.max_depth_mm - 1.0).abs() < EPS);
+    let w = warnings(&b);
+    assert!(!w.is_empty());
+    for warning in &w {
+        assert!(
+            matches!(warning, Warning::DepthLimitHeld { requested_depth_mm, .. }
+                if (requested_depth_mm - 1.25).abs() < EPS),
+            "{warning:?}"
+        );
+    }
+}
+
+/// A refused step holds the probe for the rest of its iteration: it is reported once per iteration (and
+/// counted once), not retried on every new force sample.
+#[test]
+fn a_refused_step_is_reported_once_and_held_for_the_rest_of_the_iteration() {
+    let mut c = cfg();
+    c.geometry.z_floor_mm = CONTACT_Z - 1.0;
+    c.ar.c = 0.1;
+    let mut b = Bench::new(c, AUTO);
+    let o = b.run_to_end(20_000);
+    let limited: Vec<u32> = b
+        .iterations()
+        .iter()
+        .filter(|r| r.limited)
+        .map(|r| r.iteration)
+        .collect();
+    assert!(limited.len() > 10, "{limited:?}");
+    let mut held: Vec<u32> = warnings(&b)
+        .iter()
+        .filter_map(|w| match w {
+            Warning::DepthLimitHeld { iteration, .. } => Some(*iteration),
+            _ => None,
+        })
+        .collect();
+    // The last iteration may have been cut short by the ending before its record.
+    held.retain(|i| limited.contains(i));
+    assert_eq!(held, limited);
+    assert!(o.summary.limited_steps >= u32::try_from(limited.len()).unwrap_or(u32::MAX));
+    assert!(o.summary.limited_steps <= u32::try_from(limited.len()).unwrap_or(0) + 1);
+}
+
+/// The AR target falls to 0 N (predicted-force feedback, c = 0), so the probe climbs: it may step up to
+/// exactly `autonomous.min_depth_mm` (0.25 mm) and no shallower; the refused step is reported.
+#[test]
+fn the_probe_climbs_back_to_the_minimum_depth_and_no_shallower() {
+    let mut c = cfg();
+    c.autonomous.min_depth_mm = 0.25;
+    c.autonomous.ar_feedback = ArFeedback::Predicted;
+    c.limits.max_trial_s = 20.0;
+    let mut b = Bench::new(c, AUTO);
+    // Soft tissue (≈ 20 kPa): the seeding forces are small, and the free-running target decays.
+    b.k_n_per_mm15 = 0.071;
+    b.move_ms = 30;
+    let o = b.run_to_end(30_000);
+    assert_eq!(o.reason, EndReason::MaxDuration);
+    let cz = b.contact_z();
+    let deepest_step = b
+        .moves()
+        .iter()
+        .filter(|m| m.1 == MoveKind::Step)
+        .map(|m| cz - m.0[2])
+        .fold(0.0, f64::max);
+    assert!(deepest_step > 0.5, "the probe went deeper first");
+    for (target, kind) in b.moves() {
+        if kind == MoveKind::Step {
+            assert!(
+                cz - target[2] >= 0.25 - EPS,
+                "step to depth {}",
+                cz - target[2]
+            );
+        }
+    }
+    let last = b
+        .iterations()
+        .pop()
+        .unwrap_or_else(|| panic!("no iterations"));
+    assert!((last.depth_mm - 0.25).abs() < EPS, "{last:?}");
+    assert!(warnings(&b).iter().any(|w| matches!(
+        w,
+        Warning::MinDepthHeld { requested_depth_mm, .. } if requested_depth_mm.abs() < EPS
+    )));
+}
+
+/// Once the force is within tolerance of the iteration's target, the probe holds its depth until the
+/// iteration ends, even if the force then leaves the tolerance band (no lateral moves here, so any further
+/// command would be a normal step).
+#[test]
+fn after_meeting_the_target_the_probe_holds_its_depth_until_the_iteration_ends() {
+    let mut c = cfg();
+    c.autonomous.lateral_while_holding = false;
+    c.autonomous.lateral_range_mm = 0.0;
+    c.ar.c = 0.01;
+    let mut b = Bench::new(c, AUTO);
+    b.run_until(5_000, |b| {
+        b.c.phase() == Phase::Palpating && b.in_flight.is_none()
+    });
+    assert_eq!(b.c.phase(), Phase::Palpating);
+    b.sensor_on = false;
+    // The noise-free target of the running iteration is the model's prediction from its history.
+    let target = b.c.ar().predict_mean();
+    let iterations = b.iterations().len();
+    let commands = b.moves().len();
+    b.now_ms += 1;
+    b.sample_at(b.now_ms, target);
+    assert_eq!(b.moves().len(), commands, "within tolerance: no step");
+    for (i, f) in [target + 0.5, target - 0.5, target + 1.0]
+        .into_iter()
+        .enumerate()
+    {
+        b.now_ms += 1;
+        b.sample_at(b.now_ms, f);
+        assert_eq!(b.moves().len(), commands, "sample {i}: the probe holds");
+    }
+    assert_eq!(b.iterations().len(), iterations, "still the same iteration");
+}
+
+/// Below the target force the probe steps one step deeper; above it, one step shallower.
+#[test]
+fn the_probe_steps_toward_the_target_force() {
+    let mut c = cfg();
+    c.autonomous.lateral_while_holding = false;
+    c.autonomous.lateral_range_mm = 0.0;
+    c.ar.c = 0.01;
+    for (offset, want_dz) in [(-0.5, -0.25), (0.5, 0.25)] {
+        let mut b = Bench::new(c.clone(), AUTO);
+        b.run_until(5_000, |b| {
+            b.c.phase() == Phase::Palpating && b.in_flight.is_none()
+        });
+        b.sensor_on = false;
+        let target = b.c.ar().predict_mean();
+        let z_before = b.position[2];
+        b.now_ms += 1;
+        b.sample_at(b.now_ms, (target + offset).max(0.0));
+        let (t, kind) = *b.moves().last().unwrap_or_else(|| panic!("no moves"));
+        assert_eq!(kind, MoveKind::Step, "offset {offset}");
+        assert!(
+            (t[2] - z_before - want_dz).abs() < EPS,
+            "offset {offset}: {t:?}"
+        );
+    }
+}
+
+// ---- static indentation ----------------------------------------------------------------------------------
+
+fn static_result(b: &Bench) -> (f64, f64, Option<f64>, u32) {
+    b.events()
+        .find_map(|e| match e {
+            Event::StaticResult {
+                depth_mm,
+                force_n,
+                stiffness_kpa,
+                samples,
+                ..
+            } => Some((*depth_mm, *force_n, *stiffness_kpa, *samples)),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("no static result"))
+}
+
+/// Static indentation to exactly the depth limit (6 mm) is allowed and completes at that depth.
+#[test]
+fn static_indentation_may_reach_exactly_the_depth_limit() {
+    let mut c = cfg();
+    c.static_indentation.depth_mm = 6.0;
+    c.limits.depth_limit_mm = 6.0;
+    let mut b = Bench::new(c, Mode::Static);
+    b.k_n_per_mm15 = 0.05;
+    let o = b.run_to_end(20_000);
+    assert_eq!(o.reason, EndReason::StaticComplete);
+    assert!((o.summary.max_depth_mm - 6.0).abs() < EPS);
+    let (depth, ..) = static_result(&b);
+    assert!((depth - 6.0).abs() < EPS);
+}
+
+/// A static indentation whose next step would pass the floor ends with a floor ending before commanding it.
+#[test]
+fn static_indentation_that_would_pass_the_floor_ends_without_commanding_it() {
+    let mut c = cfg();
+    c.geometry.z_floor_mm = CONTACT_Z - 2.1;
+    let floor = c.geometry.z_floor_mm;
+    let mut b = Bench::new(c, Mode::Static);
+    b.run_to_end(20_000);
+    assert_contact_z(&b);
+    assert_eq!(
+        b.ending(),
+        Some(EndReason::FloorReached {
+            z_mm: CONTACT_Z - 2.25
+        })
+    );
+    assert_nothing_commanded_beyond(&b, floor, 6.0);
+}
+
+/// The floor is inclusive for static indentation too: a floor exactly at the static depth lets it complete.
+#[test]
+fn static_indentation_may_reach_exactly_the_floor() {
+    let mut c = cfg();
+    c.geometry.z_floor_mm = CONTACT_Z - 5.0;
+    let mut b = Bench::new(c, Mode::Static);
+    b.k_n_per_mm15 = 0.4;
+    let o = b.run_to_end(20_000);
+    assert_contact_z(&b);
+    assert_eq!(o.reason, EndReason::StaticComplete);
+}
+
+/// The static result is the mean force over the measuring window at the static depth below contact, and its
+/// stiffness is the configured formula applied to that force and depth.
+#[test]
+fn the_static_result_averages_the_measuring_window_at_the_static_depth() {
+    let mut c = cfg();
+    c.static_indentation.measure_ms = 200.0;
+    c.static_indentation.settle_ms = 300.0;
+    let st = c.stiffness.clone();
+    let mut b = Bench::new(c, Mode::Static);
+    b.k_n_per_mm15 = 0.4;
+    let o = b.run_to_end(20_000);
+    assert_contact_z(&b);
+    assert_eq!(o.reason, EndReason::StaticComplete);
+    let (depth, force, kpa, samples) = static_result(&b);
+    assert!((depth - 5.0).abs() < EPS, "{depth}");
+    // The probe rests 5.25 mm into the tissue (contact was 0.25 mm in): F = 0.4 · 5.25^1.5.
+    let want = 0.4 * 5.25f64.powf(1.5);
+    assert!((force - want).abs() < 1e-9, "{force} vs {want}");
+    assert!((199..=201).contains(&samples), "{samples}");
+    let want_kpa = st
+        .formula
+        .modulus_kpa(want, 5.0, st.indenter_radius_mm, st.poisson);
+    assert!(
+        kpa.zip(want_kpa).is_some_and(|(a, w)| (a - w).abs() < 1e-6),
+        "{kpa:?} vs {want_kpa:?}"
+    );
+    assert_eq!(o.summary.threshold_kpa, kpa);
+}
