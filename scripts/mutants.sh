@@ -17,7 +17,7 @@
 #
 # Why copies: cargo-mutants' own scratch copies do not keep file times, so cargo rebuilds
 # every dependency in each of them (minutes on this machine). Instead each shard gets an
-# `rsync -a` copy of the tree *with* target/ (times kept, dependencies stay fresh) and
+# `tar` copy of the tree *with* target/ (times kept, dependencies stay fresh) and
 # runs `cargo mutants --in-place --shard k/n` in it; the worktree itself is never mutated.
 #
 # Why no persistence: a proptest failure under one mutant would otherwise be saved to a
@@ -55,12 +55,15 @@ export PROPTEST_DISABLE_FAILURE_PERSISTENCE=1
 pids=()
 for ((k = 0; k < shards; k++)); do
     copy="$out/tree-$k"
-    # The output directory lives under target/; never copy it into itself.
-    rsync -a --delete --exclude "/target/mutants-run" --exclude "/mutants.out*" \
-        "$root/" "$copy/"
+    # A fresh copy with file times kept (tar does); the default output directory lives
+    # under target/, so it is left out of the copy.
+    rm -rf "$copy"
+    mkdir -p "$copy"
+    tar -C "$root" --exclude=./target/mutants-run --exclude='./mutants.out*' -cf - . |
+        tar -C "$copy" -xf -
     (
         cd "$copy"
-        nice -n 19 cargo mutants -p "$package" --in-place --shard "$k/$shards" -j 1 \
+        nice -n 19 cargo mutants -p "$package" --in-place --shard "$k/$shards" \
             --no-shuffle -o "$out/shard-$k" "${extra[@]}" >"$out/shard-$k.log" 2>&1 || true
     ) &
     pids+=($!)

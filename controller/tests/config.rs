@@ -368,3 +368,78 @@ fn serde_round_trip_and_unknown_fields() {
         assert!(toml::from_str::<Config>(bad).is_err(), "accepted {bad:?}");
     }
 }
+
+/// The seeding steps go `order · step` below contact before the loop can check anything: a config whose
+/// seeding alone would pass the depth limit is refused, naming the step.
+#[test]
+fn seeding_deeper_than_the_depth_limit_is_refused() {
+    let mut c = Config::default();
+    c.limits.depth_limit_mm = 0.4;
+    c.static_indentation.depth_mm = 0.4;
+    c.autonomous.step_mm = 0.25;
+    assert_eq!(c.ar.a.len() - 1, 2);
+    match c.validate() {
+        Err(ConfigError::Relation { field, .. }) => assert_eq!(field, "autonomous.step_mm"),
+        other => panic!("2 × 0.25 mm seeding against a 0.4 mm limit: {other:?}"),
+    }
+}
+
+/// The depth relations are inclusive: seeding to exactly the depth limit, and a minimum depth exactly one step
+/// above the limit, are valid.
+#[test]
+fn seeding_to_exactly_the_depth_limit_is_valid() {
+    let mut c = Config::default();
+    c.limits.depth_limit_mm = 0.5;
+    c.static_indentation.depth_mm = 0.5;
+    c.autonomous.step_mm = 0.25;
+    assert_eq!(c.validate(), Ok(()));
+    let mut c = Config::default();
+    c.autonomous.min_depth_mm = 5.75;
+    assert_eq!(c.validate(), Ok(()));
+    c.autonomous.step_mm = 3.0;
+    c.autonomous.min_depth_mm = 0.0;
+    c.static_indentation.depth_mm = 5.0;
+    assert_eq!(c.validate(), Ok(()));
+}
+
+/// Re-discretisation does not depend on the sign convention the coefficients are written in: the literal-sum
+/// form of the paper's model, resampled, is the same recursion as the MATLAB form resampled.
+#[test]
+fn resampling_is_the_same_under_either_sign_convention() {
+    let mut matlab = Config::default();
+    matlab.ar.c = 0.015;
+    matlab.ar.sample_period_ms = 60.0;
+    let mut opposite = matlab.clone();
+    opposite.ar.sign = ArSign::Opposite;
+    opposite.ar.a = vec![1.0, 1.706, -0.721];
+    let (m, o) = match (matlab.ar_model(), opposite.ar_model()) {
+        (Ok(m), Ok(o)) => (m, o),
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(m.phi().len(), 2);
+    for (x, y) in m.phi().iter().zip(o.phi()) {
+        assert!((x - y).abs() < 1e-12, "{:?} vs {:?}", m.phi(), o.phi());
+    }
+    // Poles squared: phi = (z1² + z2², −z1²·z2²) for z ≈ 0.934, 0.772.
+    assert!((m.phi()[0] - (1.706f64.powi(2) - 2.0 * 0.721)).abs() < 1e-9);
+    assert!((m.phi()[1] + 0.721f64.powi(2)).abs() < 1e-9);
+    assert!((m.c() - o.c()).abs() < 1e-15);
+    // The opposite form keeps its own sign in the polynomial.
+    assert!(o.a_poly()[1] > 0.0 && m.a_poly()[1] < 0.0);
+}
+
+/// With the AR period equal to the iteration period the configured model is used as written; a period half as
+/// long squares the poles and rescales c to keep the steady state (the level 66.7 · c).
+#[test]
+fn the_ar_model_is_resampled_only_when_the_periods_differ() {
+    let mut c = Config::default();
+    c.ar.c = 0.01;
+    let same = c.ar_model().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(same.a_poly(), &[1.0, -1.706, 0.721]);
+    assert_eq!(same.c().to_bits(), 0.01f64.to_bits());
+    c.autonomous.iteration_ms = 240.0;
+    let slower = c.ar_model().unwrap_or_else(|e| panic!("{e}"));
+    let level = |m: &controller::ArModel| m.c() * m.dc_gain().unwrap_or(f64::NAN);
+    assert!((level(&slower) - level(&same)).abs() < 1e-9);
+    assert!((slower.phi()[1] + 0.721f64.powi(2)).abs() < 1e-9);
+}
