@@ -609,10 +609,14 @@ fn a_refused_step_is_reported_once_and_held_for_the_rest_of_the_iteration() {
         })
         .collect();
     // The last iteration may have been cut short by the ending before its record.
+    let all_refusals = held.len();
     held.retain(|i| limited.contains(i));
     assert_eq!(held, limited);
-    assert!(o.summary.limited_steps >= u32::try_from(limited.len()).unwrap_or(u32::MAX));
-    assert!(o.summary.limited_steps <= u32::try_from(limited.len()).unwrap_or(0) + 1);
+    // Every refusal is counted once in the summary, including one in a last, unrecorded iteration.
+    assert_eq!(
+        usize::try_from(o.summary.limited_steps).unwrap_or(usize::MAX),
+        all_refusals
+    );
 }
 
 /// The AR target falls to 0 N (predicted-force feedback, c = 0), so the probe climbs: it may step up to
@@ -805,4 +809,153 @@ fn the_static_result_averages_the_measuring_window_at_the_static_depth() {
         "{kpa:?} vs {want_kpa:?}"
     );
     assert_eq!(o.summary.threshold_kpa, kpa);
+}
+
+/// Holding commands only real lateral moves: with `lateral_while_holding` off, or no lateral range, or no
+/// lateral frequency, a probe that met its target commands nothing until the iteration ends.
+#[test]
+fn holding_without_lateral_motion_commands_nothing() {
+    for (while_holding, range_mm, frequency_hz) in [
+        (false, 2.0, 1.8),
+        (false, 0.0, 1.8),
+        (true, 0.0, 1.8),
+        (true, 2.0, 0.0),
+    ] {
+        let mut c = cfg();
+        c.autonomous.lateral_while_holding = while_holding;
+        c.autonomous.lateral_range_mm = range_mm;
+        c.autonomous.lateral_frequency_hz = frequency_hz;
+        c.ar.c = 0.01;
+        let mut b = Bench::new(c, AUTO);
+        b.run_until(5_000, |b| {
+            b.c.phase() == Phase::Palpating && b.in_flight.is_none()
+        });
+        b.sensor_on = false;
+        let target = b.c.ar().predict_mean();
+        let commands = b.moves().len();
+        b.now_ms += 1;
+        b.sample_at(b.now_ms, target);
+        assert_eq!(
+            b.moves().len(),
+            commands,
+            "holding {while_holding}, range {range_mm}, frequency {frequency_hz}"
+        );
+    }
+}
+
+/// The normal and lateral positions follow the configured sinusoid: every step and lateral move goes to the
+/// start pose plus `amplitude · sin(2π f t)` along the lateral axis, t from the start of the loop.
+#[test]
+fn lateral_moves_follow_the_sinusoid_from_the_start_of_the_loop() {
+    let c = cfg();
+    let amp = c.autonomous.lateral_amplitude_mm();
+    let f_hz = c.autonomous.lateral_frequency_hz;
+    let start_x = c.geometry.start_mm[0];
+    let mut b = Bench::new(c, AUTO);
+    b.k_n_per_mm15 = 0.071;
+    b.move_ms = 30;
+    b.run_to_end(20_000);
+    let loop_start_ms = b
+        .outputs
+        .iter()
+        .find_map(|(t, o)| {
+            matches!(
+                o,
+                Output::Event(Event::PhaseChanged {
+                    phase: Phase::Palpating,
+                    ..
+                })
+            )
+            .then_some(*t)
+        })
+        .unwrap_or_else(|| panic!("the loop never started"));
+    let mut checked = 0;
+    for (t_ms, o) in &b.outputs {
+        if let Output::Command(Command::MoveTo {
+            target_mm,
+            kind: MoveKind::Step | MoveKind::Lateral,
+            ..
+        }) = o
+        {
+            #[allow(clippy::cast_precision_loss, reason = "small millisecond counts")]
+            let t_s = (t_ms - loop_start_ms) as f64 / 1e3;
+            let want = start_x + amp * (core::f64::consts::TAU * f_hz * t_s).sin();
+            assert!(
+                (target_mm[0] - want).abs() < 1e-9,
+                "at {t_ms} ms: {target_mm:?}, want x = {want}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 50, "{checked}");
+}
+
+/// Each iteration record counts the normal steps and the lateral moves commanded during that iteration.
+#[test]
+fn iteration_records_count_the_moves_of_their_iteration() {
+    let mut b = Bench::new(cfg(), AUTO);
+    b.k_n_per_mm15 = 0.071;
+    b.move_ms = 30;
+    b.run_to_end(20_000);
+    let mut counts = Vec::new();
+    let (mut steps, mut lateral, mut in_loop) = (0u32, 0u32, false);
+    for (_, o) in &b.outputs {
+        match o {
+            Output::Event(Event::PhaseChanged {
+                phase: Phase::Palpating,
+                ..
+            }) => in_loop = true,
+            Output::Event(Event::Iteration(r)) => {
+                counts.push((r.steps_in_iteration, r.lateral_moves));
+                assert_eq!(
+                    (r.steps_in_iteration, r.lateral_moves),
+                    (steps, lateral),
+                    "iteration {}",
+                    r.iteration
+                );
+                (steps, lateral) = (0, 0);
+            }
+            Output::Command(Command::MoveTo { kind, .. }) if in_loop => match kind {
+                MoveKind::Step => steps += 1,
+                MoveKind::Lateral => lateral += 1,
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+    assert!(counts.len() > 10);
+    assert!(
+        counts.iter().any(|c| c.0 > 0) && counts.iter().any(|c| c.1 > 0),
+        "{counts:?}"
+    );
+}
+
+/// A measuring window without a single sample gives no measurement: the trial ends as stale, with the age of
+/// the newest sample (here the sensor goes quiet just before measuring starts, and the window, 50 ms, is
+/// shorter than the staleness bound, 100 ms).
+#[test]
+fn a_measuring_window_without_samples_ends_the_trial_as_stale() {
+    let mut c = cfg();
+    c.static_indentation.measure_ms = 50.0;
+    c.limits.sensor_stale_ms = 100.0;
+    let mut b = Bench::new(c, Mode::Static);
+    b.k_n_per_mm15 = 0.4;
+    b.run_until(20_000, |b| b.c.phase() == Phase::StaticSettling);
+    assert_eq!(b.c.phase(), Phase::StaticSettling);
+    // The last sample is taken 1 ms before the settle hold (1000 ms) ends and measuring starts.
+    let settle_end_ms = b.now_ms + 1_000;
+    b.run_until(2_000, |b| b.now_ms + 1 == settle_end_ms);
+    b.sensor_on = false;
+    let last_sample_ms = b.now_ms;
+    b.run_until(10, |b| b.c.phase() == Phase::StaticMeasuring);
+    assert_eq!(b.c.phase(), Phase::StaticMeasuring);
+    b.run_until(200, |b| b.ending().is_some());
+    let Some(EndReason::SensorStale { age_ms: Some(age) }) = b.ending() else {
+        panic!("{:?}", b.ending())
+    };
+    #[allow(clippy::cast_precision_loss, reason = "small millisecond counts")]
+    let want = (b.now_ms - last_sample_ms) as f64;
+    assert!((age - want).abs() < 1e-9, "age {age}, want {want}");
+    assert!(age < 100.0);
+    assert!(!b.events().any(|e| matches!(e, Event::StaticResult { .. })));
 }
