@@ -959,3 +959,34 @@ fn a_measuring_window_without_samples_ends_the_trial_as_stale() {
     assert!(age < 100.0);
     assert!(!b.events().any(|e| matches!(e, Event::StaticResult { .. })));
 }
+
+/// Every ending retracts straight up from the last commanded position by `geometry.retract_height_mm`, and at
+/// least to the start height (1 mm here): `max(start z, last z + height)`.
+#[test]
+fn the_retract_goes_straight_up_by_the_retract_height_and_at_least_to_the_start() {
+    for (retract_height_mm, above_start) in [(10.0, true), (0.5, false)] {
+        let mut c = cfg();
+        c.geometry.retract_height_mm = retract_height_mm;
+        let start_z = c.geometry.start_mm[2];
+        let mut b = Bench::new(c, AUTO);
+        b.run_until(5_000, |b| b.c.phase() == Phase::Palpating);
+        let (last, _) = *b.moves().last().unwrap_or_else(|| panic!("no moves"));
+        assert!(last[2] < CONTACT_Z + EPS, "in the tissue: {last:?}");
+        b.handle(Input::SensorFault {
+            reason: "end".into(),
+        });
+        let (target, kind) = *b.moves().last().unwrap_or_else(|| panic!("no moves"));
+        assert_eq!(kind, MoveKind::Retract);
+        assert_eq!((target[0], target[1]), (last[0], last[1]), "straight up");
+        let want_z = if above_start {
+            last[2] + retract_height_mm
+        } else {
+            start_z
+        };
+        assert_eq!(last[2] + retract_height_mm > start_z, above_start);
+        assert!(
+            (target[2] - want_z).abs() < EPS,
+            "height {retract_height_mm}: {target:?}, want z = {want_z}"
+        );
+    }
+}
