@@ -24,8 +24,6 @@ struct Bench {
     ack: bool,
     surface_z_mm: f64,
     k_n_per_mm15: f64,
-    /// Report this force instead of the tissue's.
-    force_override: Option<f64>,
     /// Stream a sample every millisecond.
     sensor_on: bool,
     outputs: Vec<(u64, Output)>,
@@ -52,7 +50,6 @@ impl Bench {
             ack,
             surface_z_mm: 0.0,
             k_n_per_mm15: 1.0,
-            force_override: None,
             sensor_on: true,
             outputs: Vec::new(),
             sent_samples: 0,
@@ -118,7 +115,7 @@ impl Bench {
             self.handle(Input::MoveDone { seq });
         }
         if self.sensor_on && !self.c.is_finished() {
-            let f = self.force_override.unwrap_or_else(|| self.tissue_force());
+            let f = self.tissue_force();
             self.sample_at(self.now_ms, f);
         }
         self.c.handle_timeout(self.now());
