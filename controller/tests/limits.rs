@@ -987,3 +987,38 @@ fn the_retract_goes_straight_up_by_the_retract_height_and_at_least_to_the_start(
         );
     }
 }
+
+/// Each seeding step is recorded with the depth it completed below contact (one step more each) and the
+/// force measured there, which the AR history then starts from.
+#[test]
+fn seed_events_report_the_depth_and_force_of_each_seeding_step() {
+    let c = cfg();
+    let step = c.autonomous.step_mm;
+    let mut b = Bench::new(c, AUTO);
+    let k = b.k_n_per_mm15;
+    b.run_until(5_000, |b| b.c.phase() == Phase::Palpating);
+    assert_contact_z(&b);
+    let seeds: Vec<(u32, f64, f64)> = b
+        .events()
+        .filter_map(|e| match e {
+            Event::Seed {
+                index,
+                depth_mm,
+                force_n,
+                ..
+            } => Some((*index, *depth_mm, *force_n)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(seeds.len(), 2, "{seeds:?}");
+    for (i, (index, depth_mm, force_n)) in seeds.iter().enumerate() {
+        let want_depth = step * f64::from(*index + 1);
+        assert_eq!(usize::try_from(*index).unwrap_or(usize::MAX), i);
+        assert!((depth_mm - want_depth).abs() < EPS, "{seeds:?}");
+        // The tissue surface is 0.25 mm above the contact point.
+        let want_force = k * (want_depth - CONTACT_Z).powf(1.5);
+        assert!((force_n - want_force).abs() < 1e-9, "{seeds:?}");
+    }
+    let history: Vec<f64> = b.c.ar().history().collect();
+    assert!((history[0] - seeds[1].2).abs() < 1e-12 && (history[1] - seeds[0].2).abs() < 1e-12);
+}
