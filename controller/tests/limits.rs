@@ -436,7 +436,7 @@ fn the_summary_counts_every_accepted_and_every_ignored_sample() {
 // ---- contact ---------------------------------------------------------------------------------------------
 
 /// Contact needs a fresh force *above* `contact.threshold_n`: exactly the threshold takes another approach
-/// step; a little more is contact, at the confirmed approach target.
+/// step; a little more is contact, at the confirmed approach target, reported with the descent to it.
 #[test]
 fn contact_needs_a_force_above_the_threshold() {
     let mut b = at_first_approach_step();
@@ -455,6 +455,16 @@ fn contact_needs_a_force_above_the_threshold() {
     b.sample_at(b.now_ms, threshold + 1e-6);
     assert!(contact_found(&b));
     assert!((b.contact_z() - target[2]).abs() < EPS);
+    // The contact event reports the descent from the start pose to that target.
+    let start_z = b.c.config().geometry.start_mm[2];
+    let travelled = b.events().find_map(|e| match e {
+        Event::ContactFound { travelled_mm, .. } => Some(*travelled_mm),
+        _ => None,
+    });
+    assert!(
+        travelled.is_some_and(|d| (d - (start_z - target[2])).abs() < EPS),
+        "{travelled:?}"
+    );
 }
 
 // ---- the robot-reply watchdog ----------------------------------------------------------------------------
