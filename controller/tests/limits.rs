@@ -1032,3 +1032,22 @@ fn seed_events_report_the_depth_and_force_of_each_seeding_step() {
     let history: Vec<f64> = b.c.ar().history().collect();
     assert!((history[0] - seeds[1].2).abs() < 1e-12 && (history[1] - seeds[0].2).abs() < 1e-12);
 }
+
+/// The controller acts on an input at once, through as many phases as that input completes: the sample that
+/// finds contact in a static trial also commands the first static step, before any further input.
+#[test]
+fn the_sample_that_finds_contact_also_commands_the_first_static_step() {
+    let mut b = Bench::new(cfg(), Mode::Static);
+    b.run_until(1_000, |b| {
+        b.moves().len() == 2 && b.in_flight.is_none() && b.c.phase() == Phase::Approaching
+    });
+    b.sensor_on = false;
+    b.now_ms += 1;
+    b.sample_at(b.now_ms, 1.0);
+    assert!(contact_found(&b));
+    assert_eq!(b.c.phase(), Phase::StaticIndenting);
+    let (target, kind) = *b.moves().last().unwrap_or_else(|| panic!("no moves"));
+    assert_eq!(kind, MoveKind::StaticStep);
+    let step = b.c.config().static_indentation.step_mm;
+    assert!((b.contact_z() - target[2] - step).abs() < EPS, "{target:?}");
+}
