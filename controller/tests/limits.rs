@@ -1051,3 +1051,29 @@ fn the_sample_that_finds_contact_also_commands_the_first_static_step() {
     let step = b.c.config().static_indentation.step_mm;
     assert!((b.contact_z() - target[2] - step).abs() < EPS, "{target:?}");
 }
+
+/// Static indentation descends in steps of `static_indentation.step_mm` below contact; the last step is
+/// shortened to land exactly on the static depth (0.3 mm steps to 5 mm: 16 × 0.3 mm, then 0.2 mm).
+#[test]
+fn static_indentation_steps_by_the_static_step_and_lands_on_the_depth() {
+    let mut c = cfg();
+    c.static_indentation.step_mm = 0.3;
+    let mut b = Bench::new(c, Mode::Static);
+    b.k_n_per_mm15 = 0.4;
+    let o = b.run_to_end(20_000);
+    assert_eq!(o.reason, EndReason::StaticComplete);
+    let cz = b.contact_z();
+    let depths: Vec<f64> = b
+        .moves()
+        .iter()
+        .filter(|m| m.1 == MoveKind::StaticStep)
+        .map(|m| cz - m.0[2])
+        .collect();
+    assert_eq!(depths.len(), 17, "{depths:?}");
+    for (i, d) in depths.iter().enumerate().take(16) {
+        #[allow(clippy::cast_precision_loss, reason = "small index")]
+        let want = 0.3 * (i + 1) as f64;
+        assert!((d - want).abs() < 1e-9, "step {i}: {depths:?}");
+    }
+    assert!((depths[16] - 5.0).abs() < EPS, "{depths:?}");
+}
