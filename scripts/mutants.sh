@@ -16,7 +16,7 @@
 # `cargo test -p PACKAGE --no-run`, so that target/ holds the built dependencies.
 #
 # Why copies: cargo-mutants' own scratch copies do not keep file times, so cargo rebuilds
-# every dependency in each of them (minutes on this machine). Instead each shard gets an
+# every dependency in each of them (minutes on this machine). Instead each shard gets a
 # `tar` copy of the tree *with* target/ (times kept, dependencies stay fresh) and
 # runs `cargo mutants --in-place --shard k/n` in it; the worktree itself is never mutated.
 #
