@@ -6,3 +6,4 @@ pub mod experiment;
 pub mod figures;
 pub mod fitar;
 pub mod stats;
+pub mod timing;

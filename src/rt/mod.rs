@@ -10,3 +10,4 @@ pub mod realtime;
 pub mod recording;
 pub mod replay;
 pub mod runner;
+pub mod twin;
