@@ -1,13 +1,20 @@
-//! The active device configuration, as ATI's own software reads it (pure parsing).
+//! The box's XML pages, both ways (pure): reading `netftapi2.xml` into the active device
+//! configuration, as ATI's own software does, and writing `netftapi2.xml` and `netftcalapi.xml` as
+//! the box serves them (the emulator's pages are these writers' output).
 //!
-//! Source order: a caller's override, else `GET /netftapi2.xml` (`cfgcpf`, `cfgcpt`, `scfgfu`,
-//! `scfgtu`, `comrdtrate`, `comrdtbsiz`, `runstat`, …), else the TCP 49151 READCALINFO reply. The
-//! calibration page's `calcpf`/`calcpt` is never used for scaling (it is in the calibration's units,
-//! N-mm on a Nano17).
+//! Source order of the adapter's configuration: a caller's override, else `GET /netftapi2.xml`
+//! (`cfgcpf`, `cfgcpt`, `scfgfu`, `scfgtu`, `comrdtrate`, `comrdtbsiz`, `runstat`, …), else the TCP
+//! 49151 READCALINFO reply. The calibration page's `calcpf`/`calcpt` is never used for scaling (it is
+//! in the calibration's units, N-mm on a Nano17), so the adapter writes that page but never reads it.
+//!
+//! Both pages are flat: an XML declaration, one root element, one leaf element per line (`\r\n`),
+//! lists joined with `;`, `&`, `<` and `>` escaped.
+
+use std::fmt::Write as _;
 
 use thiserror::Error;
 
-use super::wire::{CalInfo, ForceUnit, Scaling, Status, TorqueUnit};
+use super::wire::{AngleUnit, CalInfo, DistanceUnit, ForceUnit, Scaling, Status, TorqueUnit};
 
 /// Where a [`DeviceConfig`] came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -257,4 +264,203 @@ pub fn parse_netftapi2(xml: &str) -> Result<DeviceConfig, ConfigError> {
         config_name: find(&leaves, "cfgnam").map(str::to_owned),
         source: ConfigSource::Http,
     })
+}
+
+/// Everything the box writes on its `netftapi2.xml` page for one configuration slot: the input of
+/// [`Netftapi2Page::to_xml`], read back by [`parse_netftapi2`] (what it reads is
+/// [`Netftapi2Page::device_config`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Netftapi2Page {
+    /// Box-level status (`runstat`, written `0x%08X`).
+    pub runstat: Status,
+    /// Internal sample rate (`runrate`).
+    pub internal_rate_hz: u32,
+    /// The current reading in counts, bias removed (`runft`).
+    pub counts: [i32; 6],
+    /// Active configuration slot, 0-based (`setcfgsel`).
+    pub active_config: u32,
+    /// Low-pass filter code (`setuserfilter`).
+    pub user_filter: u32,
+    /// Bias in counts (`setbias`).
+    pub bias_counts: [i32; 6],
+    /// Enabled monitor conditions (`setmce`).
+    pub mc_enable: u16,
+    /// Name of the slot shown (`cfgnam`; the reader trims surrounding white space, as the box's
+    /// `config.cgi` does when it stores a name).
+    pub config_name: String,
+    /// Calibration the slot uses (`cfgcalsel`).
+    pub calibration: u32,
+    /// Serial number of that calibration (`cfgcalsn`).
+    pub calibration_serial: String,
+    /// Units and counts per unit of the RDT output (`cfgfu`, `cfgtu`, `scfgfu`, `scfgtu`, `cfgcpf`,
+    /// `cfgcpt`).
+    pub scaling: Scaling,
+    /// Tool transform dx dy dz rx ry rz (`cfgtfx`).
+    pub transform: [f64; 6],
+    /// Distance unit of the tool transform (`cfgtdu`, `scfgtdu`).
+    pub transform_distance_unit: DistanceUnit,
+    /// Angle unit of the tool transform (`cfgtau`, `scfgtau`).
+    pub transform_angle_unit: AngleUnit,
+    /// Maximum ratings per axis in the slot's units (`cfgmr`).
+    pub max_rating: [f64; 6],
+    /// RDT switched on (`comrdte`).
+    pub rdt_enabled: bool,
+    /// RDT output rate (`comrdtrate`).
+    pub rdt_rate_hz: u32,
+    /// Records per buffered datagram (`comrdtbsiz`).
+    pub rdt_buffer_size: u32,
+    /// IP address (`netip`).
+    pub net_ip: String,
+    /// MAC address (`nethwaddr`).
+    pub hw_addr: String,
+    /// Serial number of the digital board (`mfgdigsn`).
+    pub board_serial: String,
+    /// Firmware version of the digital board (`mfgdigver`).
+    pub board_version: String,
+    /// Product name (`prodname`).
+    pub product_name: String,
+}
+
+impl Netftapi2Page {
+    /// The page as the box serves it.
+    #[must_use]
+    pub fn to_xml(&self) -> String {
+        let mut page = XmlPage::new("netft", 2048);
+        page.leaf("runstat", &format!("0x{:08X}", self.runstat.0));
+        page.leaf("runrate", &self.internal_rate_hz.to_string());
+        page.leaf("runft", &join_integers(&self.counts));
+        page.leaf("setcfgsel", &self.active_config.to_string());
+        page.leaf("setuserfilter", &self.user_filter.to_string());
+        page.leaf("setbias", &join_integers(&self.bias_counts));
+        page.leaf("setmce", &self.mc_enable.to_string());
+        page.leaf("cfgnam", &self.config_name);
+        page.leaf("cfgcalsel", &self.calibration.to_string());
+        page.leaf("cfgcalsn", &self.calibration_serial);
+        page.leaf("cfgfu", &self.scaling.force_unit.code().to_string());
+        page.leaf("cfgtu", &self.scaling.torque_unit.code().to_string());
+        page.leaf("scfgfu", self.scaling.force_unit.name());
+        page.leaf("scfgtu", self.scaling.torque_unit.name());
+        page.leaf("cfgtfx", &join_reals(&self.transform));
+        page.leaf("cfgtdu", &self.transform_distance_unit.code().to_string());
+        page.leaf("cfgtau", &self.transform_angle_unit.code().to_string());
+        page.leaf("scfgtdu", self.transform_distance_unit.name());
+        page.leaf("scfgtau", self.transform_angle_unit.name());
+        page.leaf("cfgcpf", &self.scaling.counts_per_force.to_string());
+        page.leaf("cfgcpt", &self.scaling.counts_per_torque.to_string());
+        page.leaf("cfgmr", &join_reals(&self.max_rating));
+        page.leaf("comrdte", if self.rdt_enabled { "1" } else { "0" });
+        page.leaf("comrdtrate", &self.rdt_rate_hz.to_string());
+        page.leaf("comrdtbsiz", &self.rdt_buffer_size.to_string());
+        page.leaf("netip", &self.net_ip);
+        page.leaf("nethwaddr", &self.hw_addr);
+        page.leaf("mfgdigsn", &self.board_serial);
+        page.leaf("mfgdigver", &self.board_version);
+        page.leaf("prodname", &self.product_name);
+        page.finish()
+    }
+
+    /// What [`parse_netftapi2`] reads from this page.
+    #[must_use]
+    pub fn device_config(&self) -> DeviceConfig {
+        DeviceConfig {
+            scaling: self.scaling,
+            rdt_rate_hz: self.rdt_rate_hz,
+            rdt_buffer_size: self.rdt_buffer_size.max(1),
+            runstat: Some(self.runstat),
+            internal_rate_hz: Some(self.internal_rate_hz),
+            user_filter: Some(self.user_filter),
+            active_config: Some(self.active_config),
+            config_name: Some(self.config_name.clone()),
+            source: ConfigSource::Http,
+        }
+    }
+}
+
+/// Everything the box writes on its `netftcalapi.xml` page for one calibration: the input of
+/// [`NetftcalapiPage::to_xml`]. The adapter never reads this page (its counts per unit are in the
+/// calibration's units, not the RDT output's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetftcalapiPage {
+    /// Serial number (`calsn`).
+    pub serial: String,
+    /// Part number (`calpn`), e.g. `SI-12-0.12`.
+    pub part: String,
+    /// Counts per force unit of the calibration (`calcpf`).
+    pub counts_per_force: u32,
+    /// Counts per torque unit of the calibration (`calcpt`).
+    pub counts_per_torque: u32,
+    /// The calibration's force unit (`scalfu`, `calfu`).
+    pub force_unit: ForceUnit,
+    /// The calibration's torque unit (`scaltu`, `caltu`).
+    pub torque_unit: TorqueUnit,
+    /// Calibration date (`caldt`).
+    pub date: String,
+    /// Maximum ratings per axis in the calibration's units (`calmr`).
+    pub max_rating: [f64; 6],
+}
+
+impl NetftcalapiPage {
+    /// The page as the box serves it.
+    #[must_use]
+    pub fn to_xml(&self) -> String {
+        let mut page = XmlPage::new("netftCalibration", 1024);
+        page.leaf("calsn", &self.serial);
+        page.leaf("calpn", &self.part);
+        page.leaf("calcpf", &self.counts_per_force.to_string());
+        page.leaf("calcpt", &self.counts_per_torque.to_string());
+        page.leaf("scalfu", self.force_unit.name());
+        page.leaf("scaltu", self.torque_unit.name());
+        page.leaf("calfu", &self.force_unit.code().to_string());
+        page.leaf("caltu", &self.torque_unit.code().to_string());
+        page.leaf("caldt", &self.date);
+        page.leaf("calmr", &join_reals(&self.max_rating));
+        page.finish()
+    }
+}
+
+/// A flat XML page being written: the declaration, the root, one escaped leaf per line.
+struct XmlPage {
+    root: &'static str,
+    text: String,
+}
+
+impl XmlPage {
+    fn new(root: &'static str, capacity: usize) -> Self {
+        let mut text = String::with_capacity(capacity);
+        text.push_str("<?xml version=\"1.0\" encoding=\"ISO-8859-1\"?>\r\n");
+        let _ = write!(text, "<{root}>\r\n");
+        Self { root, text }
+    }
+
+    fn leaf(&mut self, name: &str, value: &str) {
+        let _ = write!(self.text, "<{name}>{}</{name}>\r\n", xml_escape(value));
+    }
+
+    fn finish(mut self) -> String {
+        let _ = write!(self.text, "</{}>\r\n", self.root);
+        self.text
+    }
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+fn join_integers(values: &[i32]) -> String {
+    values
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(";")
+}
+
+/// Shortest decimal text that reads back as the same `f64` (Rust's `Display`).
+fn join_reals(values: &[f64]) -> String {
+    values
+        .iter()
+        .map(|x| format!("{x}"))
+        .collect::<Vec<_>>()
+        .join(";")
 }

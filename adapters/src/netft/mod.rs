@@ -5,11 +5,15 @@
 //!   commands and replies, unit codes, counts → N and N·m. `mock-hw` speaks through it too.
 //! - [`link`] (pure, time as input): the RDT connection state machine — wrap-aware sequence classes,
 //!   ft_sequence stall/reboot checks, staleness watchdog, start retries, host tare, typed faults.
-//! - [`config`] (pure): parsing the box's `netftapi2.xml` into the active [`config::DeviceConfig`].
+//! - [`config`] (pure): the box's XML pages both ways — parsing `netftapi2.xml` into the active
+//!   [`config::DeviceConfig`], writing `netftapi2.xml` and `netftcalapi.xml` as the box serves them.
+//! - [`http`] (pure): the box's HTTP request targets both ways — the XML pages' `?index=` and the
+//!   settings CGI pages (`comm.cgi`, `setting.cgi`, `config.cgi`, `moncon.cgi`) as typed parameters.
 //! - [`transport`] (tokio): configuration discovery (override, HTTP, TCP READCALINFO), the UDP
 //!   socket with a large receive buffer, and the receive task that drains every datagram.
 
 pub mod config;
+pub mod http;
 pub mod link;
 pub mod transport;
 pub mod wire;

@@ -22,6 +22,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::Instant;
 
 use super::config::{ConfigError, DeviceConfig, parse_netftapi2};
+use super::http::Request;
 use super::link::{Link, LinkConfig, LinkCounters, LinkEvent, LinkState, Sample};
 use super::wire::{self, CalInfo, ForceUnit, RdtCommand, Status, TcpCommand, TorqueUnit};
 
@@ -176,7 +177,8 @@ pub async fn read_config_http(
     addr: SocketAddr,
     timeout: Duration,
 ) -> Result<DeviceConfig, HttpError> {
-    let (status, body) = http_get(addr, "/netftapi2.xml", timeout).await?;
+    let page = |index| Request::Netftapi2 { index }.to_target();
+    let (status, body) = http_get(addr, &page(None), timeout).await?;
     if status != 200 {
         return Err(HttpError::Status { status });
     }
@@ -184,7 +186,7 @@ pub async fn read_config_http(
     let Some(sel) = first.active_config else {
         return Ok(first);
     };
-    let (status, body) = http_get(addr, &format!("/netftapi2.xml?index={sel}"), timeout).await?;
+    let (status, body) = http_get(addr, &page(Some(sel)), timeout).await?;
     if status != 200 {
         return Err(HttpError::Status { status });
     }

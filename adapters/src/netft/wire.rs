@@ -671,6 +671,18 @@ impl DistanceUnit {
             }
         })
     }
+
+    /// The name used in `scfgtdu`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Inch => "in",
+            Self::Foot => "ft",
+            Self::Millimetre => "mm",
+            Self::Centimetre => "cm",
+            Self::Metre => "m",
+        }
+    }
 }
 
 /// Angle unit codes (WRITETRANSFORM, `cfgtau`).
@@ -705,6 +717,15 @@ impl AngleUnit {
                 });
             }
         })
+    }
+
+    /// The name used in `scfgtau`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Degrees => "degrees",
+            Self::Radians => "radians",
+        }
     }
 }
 
