@@ -4,6 +4,7 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use adapters::netft::config::parse_netftapi2;
+use adapters::netft::http::{CgiRequest, SettingParam};
 use adapters::netft::link::{Fault, Link, LinkConfig, LinkEvent, LinkState};
 use adapters::netft::wire::{
     self, CalInfo, RdtCommand, RdtRequest, ReadFtReply, Status, TcpCommand, WriteReply,
@@ -379,6 +380,30 @@ fn web_pages_and_cgi() {
         assert_eq!(m.handle_http_get(Duration::ZERO, bad).status, 400, "{bad}");
     }
     assert_eq!(m.settings().rdt_rate_hz, 1000);
+    // A write is applied whole or not at all, and the refusal names the key and the value: the
+    // decoder's (a bad mask) and this box's own ranges (its internal rate, its 16 slots).
+    let r = m.handle_http_get(Duration::ZERO, "/moncon.cgi?setmce=7&setmce=x");
+    assert_eq!(r.status, 400);
+    assert!(r.body.contains("setmce=\"x\""), "{}", r.body);
+    assert_eq!(m.settings().mc_enable, 3);
+    let r = m.handle_http_get(Duration::ZERO, "/comm.cgi?comrdtbsiz=2&comrdtrate=7001");
+    assert_eq!(r.status, 400);
+    assert!(
+        r.body.contains("comrdtrate=\"7001\"") && r.body.contains("7000"),
+        "{}",
+        r.body
+    );
+    assert_eq!(m.settings().rdt_buffer_size, 8);
+    let r = m.handle_http_get(Duration::ZERO, "/config.cgi?cfgid=16&cfgnam=x");
+    assert!(
+        r.status == 400 && r.body.contains("cfgid=\"16\""),
+        "{}",
+        r.body
+    );
+    // What the adapter writes, the box reads.
+    let write = CgiRequest::Setting(vec![SettingParam::UserFilter(2)]).to_target();
+    assert_eq!(m.handle_http_get(Duration::ZERO, &write).status, 302);
+    assert_eq!(m.settings().user_filter, 2);
     assert_eq!(m.handle_http_get(Duration::ZERO, "/nope.htm").status, 404);
 }
 

@@ -4,7 +4,9 @@
 //!   start, sample counts, rate rounding, buffered mode, last requester wins, bias, threshold latch,
 //!   Nano17 SI-12-0.12 saturation, TCP 49151 replies, the web pages and CGI settings. Bytes and
 //!   `now` in; datagrams, replies and [`model::NetFtBox::next_deadline`] out. Every byte goes through
-//!   `adapters::netft::wire`.
+//!   `adapters::netft` (`wire` for RDT and TCP 49151, `http` and `config` for the web server).
+//! - [`settings`]: what the box is configured with — calibrations, [`settings::NetFtOptions`], the
+//!   stored [`settings::Settings`].
 //! - [`source`]: the [`source::ForceSource`] trait (scripted profiles, constant wrenches,
 //!   closures; the tissue phantom through `palpate`'s world and embedded emulators).
 //! - `noise` (private): the seeded ziggurat normal generator behind the sensor noise.
@@ -15,9 +17,14 @@ pub mod faults;
 pub mod model;
 mod noise;
 pub mod server;
+pub mod settings;
 pub mod source;
 
 pub use faults::{FaultOptions, Injected, Window};
-pub use model::{Calibration, HttpReply, NetFtBox, NetFtOptions, rounded_rate_hz};
+pub use model::{HttpReply, NetFtBox};
 pub use server::{MockNetFt, MockPorts, SharedModel, spawn_http, spawn_tcp, spawn_udp};
+pub use settings::{
+    CONFIG_SLOTS, Calibration, ConfigSlot, MONITOR_CONDITIONS, NetFtOptions, Settings, Threshold,
+    rounded_rate_hz,
+};
 pub use source::{ConstantWrench, ForceSource, ScriptedProfile};

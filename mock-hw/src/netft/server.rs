@@ -20,7 +20,8 @@ use tokio::time::Instant;
 use adapters::netft::wire;
 
 use super::faults::{FaultOptions, Injected};
-use super::model::{NetFtBox, NetFtOptions};
+use super::model::NetFtBox;
+use super::settings::NetFtOptions;
 use super::source::ForceSource;
 
 /// The model type the servers share.
