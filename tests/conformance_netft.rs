@@ -8,7 +8,7 @@ mod conformance;
 use std::time::Duration;
 
 use adapters::netft::config::ConfigSource;
-use adapters::netft::link::{LinkEvent, Order, Sample};
+use adapters::netft::link::{Event, Order, Sample};
 use adapters::netft::transport::{self, NetFtStream};
 use adapters::netft::wire::{
     self, ForceUnit, RdtCommand, RdtRecord, RdtRequest, ReadFtReply, TcpCommand, TorqueUnit,
@@ -284,8 +284,8 @@ async fn tare_zeroes_the_reading_and_device_bias_is_stored() {
         let (bias, samples) = timeout(WAIT, async {
             loop {
                 match events.recv().await {
-                    Some(LinkEvent::TareDone { bias, samples }) => return (bias, samples),
-                    Some(LinkEvent::TareFailed) => panic!("tare window without samples"),
+                    Some(Event::TareDone { bias, samples }) => return (bias, samples),
+                    Some(Event::TareFailed) => panic!("tare window without samples"),
                     Some(_) => {}
                     None => panic!("events closed"),
                 }

@@ -113,7 +113,10 @@ fn starts_disarmed_and_heartbeats_every_period() {
     let mut seqs = Vec::new();
     let mut now = Duration::ZERO;
     for _ in 0..5 {
-        now = link.poll_timeout().min(now + ms(100));
+        now = link
+            .poll_timeout()
+            .expect("the heartbeat is always scheduled")
+            .min(now + ms(100));
         link.handle_timeout(now);
         // Keep the peer alive so only heartbeats are due.
         feed(
@@ -403,7 +406,7 @@ fn timeouts_reply_motion_and_peer() {
         .expect("move");
     link.handle_timeout(ms(320));
     assert!(link.latched().is_none(), "not before reply_timeout_ms");
-    let t = link.poll_timeout();
+    let t = link.poll_timeout().expect("a deadline");
     assert!(t <= ms(321), "deadline {t:?}");
     link.handle_timeout(ms(321));
     assert!(
@@ -676,7 +679,7 @@ proptest! {
             match op {
                 Op::Advance(d) => {
                     now += ms(u64::from(d));
-                    if now >= link.poll_timeout() {
+                    if link.poll_timeout().is_some_and(|t| now >= t) {
                         link.handle_timeout(now);
                     }
                 }

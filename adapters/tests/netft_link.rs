@@ -3,7 +3,7 @@
 use std::collections::HashSet;
 use std::time::Duration;
 
-use adapters::netft::link::{Fault, FaultKind, Link, LinkConfig, LinkEvent, LinkState, Order};
+use adapters::netft::link::{Event, Fault, FaultKind, Link, LinkConfig, LinkState, Order};
 use adapters::netft::wire::{self, RdtCommand, RdtRecord, RdtRequest, Status};
 use proptest::prelude::*;
 
@@ -25,14 +25,14 @@ fn feed(link: &mut Link, now: Duration, rdts: &[u32]) {
 }
 
 fn started(now: Duration) -> Link {
-    let mut l = Link::new(LinkConfig::default());
+    let mut l = Link::new(LinkConfig::default(), now);
     l.start(now);
     let start = l.poll_transmit().expect("start request queued");
     assert_eq!(start, RdtRequest::new(RdtCommand::RealTime).encode());
     l
 }
 
-fn events(link: &mut Link) -> Vec<LinkEvent> {
+fn events(link: &mut Link) -> Vec<Event> {
     std::iter::from_fn(|| link.poll_event()).collect()
 }
 
@@ -49,7 +49,7 @@ fn reorder_counts_late_not_lost() {
     let late: Vec<_> = events(&mut l)
         .into_iter()
         .filter_map(|e| match e {
-            LinkEvent::Sample(s) if s.order == Order::Late => Some(s.rdt_sequence),
+            Event::Sample(s) if s.order == Order::Late => Some(s.rdt_sequence),
             _ => None,
         })
         .collect();
@@ -72,10 +72,10 @@ fn duplicates_and_gaps() {
 
 #[test]
 fn wrap_around_is_in_order() {
-    let mut l = Link::new(LinkConfig::default());
+    let mut l = Link::new(LinkConfig::default(), Duration::ZERO);
     feed(&mut l, MS, &[0xFFFF_FFFE, 0xFFFF_FFFF, 0, 1, 2]);
     assert_eq!((l.counters().in_order, l.counters().lost), (5, 0));
-    let mut l = Link::new(LinkConfig::default());
+    let mut l = Link::new(LinkConfig::default(), Duration::ZERO);
     feed(&mut l, MS, &[0xFFFF_FFFE, 1]);
     assert_eq!((l.counters().in_order, l.counters().lost), (2, 2));
 }
@@ -93,7 +93,7 @@ fn restart_to_one_only_after_our_start() {
     );
     assert!(events(&mut l).iter().any(|e| matches!(
         e,
-        LinkEvent::Fault(Fault::UnexpectedRestart { rdt_sequence: 1 })
+        Event::Fault(Fault::UnexpectedRestart { rdt_sequence: 1 })
     )));
     assert!(l.poll_transmit().is_none());
     // Our own start: the restart is accepted, with no spurious loss.
@@ -123,11 +123,11 @@ fn ft_stall_and_reboot() {
     let ev = events(&mut l);
     assert!(
         ev.iter()
-            .any(|e| matches!(e, LinkEvent::Fault(Fault::FtStall { ft_sequence: 101 })))
+            .any(|e| matches!(e, Event::Fault(Fault::FtStall { ft_sequence: 101 })))
     );
     assert!(ev.iter().any(|e| matches!(
         e,
-        LinkEvent::Fault(Fault::Reboot {
+        Event::Fault(Fault::Reboot {
             from_ft: 102,
             to_ft: 3
         })
@@ -147,7 +147,7 @@ fn stale_within_the_bound_then_recovered() {
         ..LinkConfig::default()
     };
     assert_eq!(cfg.stale_bound(), 50 * MS);
-    let mut l = Link::new(cfg);
+    let mut l = Link::new(cfg, Duration::ZERO);
     l.start(Duration::ZERO);
     let _ = l.poll_transmit();
     feed(&mut l, 10 * MS, &[1]);
@@ -159,9 +159,11 @@ fn stale_within_the_bound_then_recovered() {
     assert_eq!(l.state(), LinkState::Stale);
     assert_eq!(l.counters().stale_events, 1);
     let ev = events(&mut l);
-    assert!(ev.iter().any(
-        |e| matches!(e, LinkEvent::Fault(Fault::Stale { silent_for }) if *silent_for == 50 * MS)
-    ));
+    assert!(
+        ev.iter().any(
+            |e| matches!(e, Event::Fault(Fault::Stale { silent_for }) if *silent_for == 50 * MS)
+        )
+    );
     assert_eq!(
         l.poll_transmit(),
         Some(RdtRequest::new(RdtCommand::RealTime).encode())
@@ -171,7 +173,7 @@ fn stale_within_the_bound_then_recovered() {
     assert!(
         events(&mut l)
             .iter()
-            .any(|e| matches!(e, LinkEvent::Cleared(FaultKind::Stale)))
+            .any(|e| matches!(e, Event::Cleared(FaultKind::Stale)))
     );
     // 7 kHz: the default bound is the 50 ms floor; a 10 Hz box gets 300 ms.
     assert_eq!(LinkConfig::default().stale_bound(), 50 * MS);
@@ -191,7 +193,7 @@ fn start_retries_then_disconnected_with_backoff() {
         start_retries: 3,
         ..LinkConfig::default()
     };
-    let mut l = Link::new(cfg);
+    let mut l = Link::new(cfg, Duration::ZERO);
     l.start(Duration::ZERO);
     let mut sends = vec![Duration::ZERO];
     let _ = l.poll_transmit();
@@ -208,7 +210,7 @@ fn start_retries_then_disconnected_with_backoff() {
     assert!(
         events(&mut l)
             .iter()
-            .any(|e| matches!(e, LinkEvent::Fault(Fault::Disconnected { attempts: 3 })))
+            .any(|e| matches!(e, Event::Fault(Fault::Disconnected { attempts: 3 })))
     );
     assert_eq!(l.state(), LinkState::Disconnected);
     feed(&mut l, t, &[1]);
@@ -234,7 +236,7 @@ fn host_tare_over_a_window() {
     }
     let ev = events(&mut l);
     let done = ev.iter().find_map(|e| match e {
-        LinkEvent::TareDone { bias, samples } => Some((*bias, *samples)),
+        Event::TareDone { bias, samples } => Some((*bias, *samples)),
         _ => None,
     });
     let (bias, n) = done.expect("tare done");
@@ -254,7 +256,7 @@ fn host_tare_over_a_window() {
     l.tare(Duration::ZERO, 10 * MS);
     assert_eq!(l.poll_timeout(), Some(10 * MS));
     l.handle_timeout(10 * MS);
-    assert!(events(&mut l).contains(&LinkEvent::TareFailed));
+    assert!(events(&mut l).contains(&Event::TareFailed));
     // Device bias and latch reset are requests.
     l.device_bias();
     l.reset_latch();
@@ -293,24 +295,24 @@ fn status_bits_become_typed_faults() {
     );
     let faults: Vec<_> = events(&mut l)
         .into_iter()
-        .filter(|e| matches!(e, LinkEvent::Fault(_) | LinkEvent::Cleared(_)))
+        .filter(|e| matches!(e, Event::Fault(_) | Event::Cleared(_)))
         .collect();
     assert_eq!(
         faults,
         vec![
-            LinkEvent::Fault(Fault::Saturation {
+            Event::Fault(Fault::Saturation {
                 status: Status(0x8002_0000),
                 rdt_sequence: 2
             }),
-            LinkEvent::Cleared(FaultKind::Saturation),
-            LinkEvent::Fault(Fault::MonitorLatched {
+            Event::Cleared(FaultKind::Saturation),
+            Event::Fault(Fault::MonitorLatched {
                 status: Status(0x8001_0000)
             }),
-            LinkEvent::Fault(Fault::DeviceError {
+            Event::Fault(Fault::DeviceError {
                 status: Status(0xC000_0000)
             }),
-            LinkEvent::Cleared(FaultKind::MonitorLatched),
-            LinkEvent::Cleared(FaultKind::DeviceError),
+            Event::Cleared(FaultKind::MonitorLatched),
+            Event::Cleared(FaultKind::DeviceError),
         ]
     );
 }
@@ -328,16 +330,19 @@ fn malformed_datagrams_are_typed_and_counted() {
     assert!(
         events(&mut l)
             .iter()
-            .any(|e| matches!(e, LinkEvent::Fault(Fault::Malformed { len_bytes: 35 })))
+            .any(|e| matches!(e, Event::Fault(Fault::Malformed { len_bytes: 35 })))
     );
 }
 
 #[test]
 fn event_queue_is_bounded() {
-    let mut l = Link::new(LinkConfig {
-        event_capacity: 10,
-        ..LinkConfig::default()
-    });
+    let mut l = Link::new(
+        LinkConfig {
+            event_capacity: 10,
+            ..LinkConfig::default()
+        },
+        Duration::ZERO,
+    );
     l.start(Duration::ZERO);
     feed(&mut l, MS, &(1..=25).collect::<Vec<_>>());
     assert_eq!(l.pending_events(), 10);

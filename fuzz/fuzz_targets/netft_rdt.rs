@@ -20,11 +20,14 @@ enum Op {
 }
 
 fuzz_target!(|ops: Vec<Op>| {
-    let mut link = Link::new(LinkConfig {
-        event_capacity: 64,
-        ..LinkConfig::default()
-    });
     let mut now = Duration::ZERO;
+    let mut link = Link::new(
+        LinkConfig {
+            event_capacity: 64,
+            ..LinkConfig::default()
+        },
+        now,
+    );
     let (mut datagrams, mut malformed, mut accepted) = (0u64, 0u64, 0u64);
     for op in ops.iter().take(512) {
         match op {

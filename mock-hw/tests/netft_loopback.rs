@@ -4,7 +4,7 @@ use std::net::{IpAddr, Ipv4Addr};
 use std::time::Duration;
 
 use adapters::netft::config::ConfigSource;
-use adapters::netft::link::{Fault, FaultKind, LinkConfig, LinkEvent};
+use adapters::netft::link::{Event, Fault, FaultKind, LinkConfig};
 use adapters::netft::transport::{self, NetFtStream, TransportConfig};
 use adapters::netft::wire::{RdtCommand, RdtRequest};
 use adapters::netft::{DeviceConfig, Scaling};
@@ -311,10 +311,10 @@ async fn forced_status_bits_are_counted() {
         let mut seen = (false, false);
         while let Some(e) = events.recv().await {
             match e {
-                LinkEvent::Fault(Fault::DeviceError { status }) if status.0 == 0xC000_0000 => {
+                Event::Fault(Fault::DeviceError { status }) if status.0 == 0xC000_0000 => {
                     seen.0 = true
                 }
-                LinkEvent::Cleared(FaultKind::DeviceError) => seen.1 = true,
+                Event::Cleared(FaultKind::DeviceError) => seen.1 = true,
                 _ => {}
             }
             if seen == (true, true) {
@@ -350,7 +350,7 @@ async fn stall_is_reported_stale_within_the_watchdog_bound() {
     let (silent_for, reported_after) = timeout(GUARD, async {
         loop {
             match events.recv().await {
-                Some(LinkEvent::Fault(Fault::Stale { silent_for })) => {
+                Some(Event::Fault(Fault::Stale { silent_for })) => {
                     return (
                         silent_for,
                         tokio::time::Instant::now().saturating_duration_since(stall_start),
@@ -371,7 +371,7 @@ async fn stall_is_reported_stale_within_the_watchdog_bound() {
     );
     let cleared = timeout(GUARD, async {
         while let Some(e) = events.recv().await {
-            if e == LinkEvent::Cleared(FaultKind::Stale) {
+            if e == Event::Cleared(FaultKind::Stale) {
                 return true;
             }
         }
@@ -405,7 +405,7 @@ async fn reboot_is_detected_and_the_stream_restarted() {
     let (from_ft, to_ft) = timeout(GUARD, async {
         loop {
             match events.recv().await {
-                Some(LinkEvent::Fault(Fault::Reboot { from_ft, to_ft })) => {
+                Some(Event::Fault(Fault::Reboot { from_ft, to_ft })) => {
                     return (from_ft, to_ft);
                 }
                 Some(_) => {}
@@ -567,7 +567,7 @@ async fn host_tare_and_device_bias_over_the_wire() {
     s.tare(100 * MS).await.expect("tare");
     let bias = timeout(GUARD, async {
         while let Some(e) = events.recv().await {
-            if let LinkEvent::TareDone { bias, samples } = e {
+            if let Event::TareDone { bias, samples } = e {
                 assert!(samples > 50, "{samples} samples in 100 ms at 7 kHz");
                 return bias;
             }

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use adapters::netft::config::parse_netftapi2;
 use adapters::netft::http::{CgiRequest, SettingParam};
-use adapters::netft::link::{Fault, Link, LinkConfig, LinkEvent, LinkState};
+use adapters::netft::link::{Event, Fault, Link, LinkConfig, LinkState};
 use adapters::netft::wire::{
     self, CalInfo, RdtCommand, RdtRequest, ReadFtReply, Status, TcpCommand, WriteReply,
 };
@@ -422,7 +422,7 @@ impl<S: ForceSource> World<S> {
     fn new(opts: NetFtOptions, source: S, link: LinkConfig) -> Self {
         let mut w = Self {
             m: NetFtBox::new(opts, source),
-            l: Link::new(link),
+            l: Link::new(link, Duration::ZERO),
             now: Duration::ZERO,
             faults: Vec::new(),
         };
@@ -450,7 +450,7 @@ impl<S: ForceSource> World<S> {
                     progressed = true;
                 }
                 while let Some(e) = self.l.poll_event() {
-                    if let LinkEvent::Fault(f) = e {
+                    if let Event::Fault(f) = e {
                         self.faults.push((self.now, f));
                     }
                 }

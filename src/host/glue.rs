@@ -9,7 +9,7 @@ use adapters::fanuc::link::{
     Event as FanucEvent, Fault as FanucFault, Link as FanucLink, MoveError,
 };
 use adapters::fanuc::wire::{Pose, Termination};
-use adapters::netft::link::{Fault as NetftFault, LinkEvent as NetftEvent, Order};
+use adapters::netft::link::{Event as NetftEvent, Fault as NetftFault, Order};
 use serde::ser::{Serialize, SerializeStructVariant, Serializer};
 
 use crate::host::frames::{Wpr, Wrench};

@@ -41,7 +41,7 @@ pub mod trace;
 use std::time::Duration;
 
 use adapters::fanuc::link::{Fault as FanucFault, Link as FanucLink, Port};
-use adapters::netft::link::{Link as NetftLink, LinkEvent as NetftEvent, Sample};
+use adapters::netft::link::{Event as NetftEvent, Link as NetftLink, Sample};
 use adapters::netft::wire::RDT_REQUEST_LEN;
 use controller::Mode;
 
@@ -357,8 +357,9 @@ impl Host {
     }
 
     /// When [`Host::service`] must run next if nothing arrives: the earliest timer of the session
-    /// and both links. Inputs do not move it: a driver calls [`Host::service`] after feeding what
-    /// arrived, as the runner does after every wake.
+    /// and both links. There always is one: the Fanuc link's heartbeat is always scheduled. Inputs
+    /// do not move it: a driver calls [`Host::service`] after feeding what arrived, as the runner
+    /// does after every wake.
     #[inline]
     pub fn poll_timeout(&self) -> Duration {
         debug_assert!(
@@ -369,7 +370,8 @@ impl Host {
     }
 
     fn compute_deadline(&self) -> Duration {
-        let mut next = self.fanuc.poll_timeout();
+        // The Fanuc link always has a deadline (its heartbeat), so the host always has one.
+        let mut next = self.fanuc.poll_timeout().unwrap_or(Duration::MAX);
         if let Some(t) = self.netft_deadline
             && t < next
         {
@@ -383,11 +385,17 @@ impl Host {
         next
     }
 
+    /// Whether the Fanuc link's timer is due at `now`.
+    #[inline]
+    fn fanuc_due(&self, now: Duration) -> bool {
+        self.fanuc.poll_timeout().is_some_and(|t| now >= t)
+    }
+
     /// Whether the robot side has work at `now` (a Fanuc timer due, link events or moves waiting):
     /// the virtual-time world steps its robot model exactly when this or its own deadlines say so.
     #[inline]
     pub fn robot_side_due(&self, now: Duration) -> bool {
-        now >= self.fanuc.poll_timeout()
+        self.fanuc_due(now)
             || self.fanuc.has_events()
             || self.trial.as_ref().is_some_and(|t| t.bridge.has_queued())
     }
@@ -403,7 +411,7 @@ impl Host {
         if self.trial.is_some() {
             self.raw(sink, now, RawLink::Wake, wake::SERVICE);
         }
-        if now >= self.fanuc.poll_timeout() {
+        if self.fanuc_due(now) {
             self.fanuc.handle_timeout(now);
             self.robot_touched = true;
         }

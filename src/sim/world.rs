@@ -460,11 +460,14 @@ impl World {
         } else {
             adapters::netft::RdtCommand::RealTime
         };
-        let netft = NetftLink::new(NetftLinkConfig {
-            start_command,
-            rdt_rate_hz: config.sensor_rate_hz,
-            ..NetftLinkConfig::default()
-        });
+        let netft = NetftLink::new(
+            NetftLinkConfig {
+                start_command,
+                rdt_rate_hz: config.sensor_rate_hz,
+                ..NetftLinkConfig::default()
+            },
+            now,
+        );
         let host = Host::new(
             now,
             fanuc,

@@ -1,13 +1,16 @@
 //! The PC side of the Fanuc link (pure, sans-IO, time as input).
 //!
 //! Run loop (the transport in [`crate::fanuc::transport`] is one such loop):
-//! 1. feed received bytes with [`Link::handle_bytes`] (and [`Link::handle_connect`] /
+//! 1. make the link with [`Link::new`] once both connections are up, and arm it with [`Link::arm`];
+//! 2. feed received bytes with [`Link::handle_bytes`] (and [`Link::handle_connect`] /
 //!    [`Link::handle_disconnect`] for connection changes);
-//! 2. call [`Link::handle_timeout`] whenever `now` reaches [`Link::poll_timeout`] (extra calls are no-ops);
-//! 3. after every mutation drain [`Link::poll_transmit`] (bytes for the motion port) and
+//! 3. call [`Link::handle_timeout`] whenever `now` reaches [`Link::poll_timeout`] (extra calls are
+//!    no-ops; the heartbeat keeps a timer armed at all times);
+//! 4. after every mutation drain [`Link::poll_transmit`] (bytes for the motion port) and
 //!    [`Link::poll_event`].
 //!
-//! Time is a [`Duration`] since an epoch chosen by the caller; it must not go backwards.
+//! Time is a [`Duration`] since an epoch chosen by the caller; it must not go backwards. The Net F/T
+//! link ([`crate::netft::link`]) has the same shape.
 //!
 //! Safety behaviour (each layer independent of the controller):
 //! - move sequence numbers strictly +1 (never reset, also across re-arms); each request is matched to
@@ -984,14 +987,16 @@ impl Link {
         }
     }
 
-    /// The next instant [`Link::handle_timeout`] must be called at.
-    pub fn poll_timeout(&self) -> Duration {
+    /// The next instant [`Link::handle_timeout`] must be called at. Always `Some`: the PC
+    /// heartbeat is always scheduled (the `Option` is the shape every sans-IO core here shares).
+    #[inline]
+    pub fn poll_timeout(&self) -> Option<Duration> {
         debug_assert_eq!(
             self.deadline,
             self.compute_deadline(),
             "stale cached deadline"
         );
-        self.deadline
+        Some(self.deadline)
     }
 
     fn refresh_deadline(&mut self) {

@@ -450,7 +450,7 @@ async fn drive(
     let mut link = Link::new(config, now());
     let mut dropped = 0_u64;
     loop {
-        if now() >= link.poll_timeout() {
+        if link.poll_timeout().is_some_and(|t| now() >= t) {
             link.handle_timeout(now());
         }
         while let Some(bytes) = link.poll_transmit() {
@@ -471,13 +471,19 @@ async fn drive(
             moves_in_flight: link.moves_in_flight(),
             events_dropped: dropped,
         });
-        let deadline = epoch + link.poll_timeout();
+        let deadline = link.poll_timeout().map(|t| epoch + t);
+        let sleep = async {
+            match deadline {
+                Some(d) => tokio::time::sleep_until(d).await,
+                None => std::future::pending().await,
+            }
+        };
         tokio::select! {
             read = io.read() => match read {
                 RobotRead::Bytes { port, len } => link.handle_bytes(now(), port, io.bytes(port, len)),
                 RobotRead::Closed { port } => link.handle_disconnect(now(), port),
             },
-            () = tokio::time::sleep_until(deadline) => link.handle_timeout(now()),
+            () = sleep => link.handle_timeout(now()),
             command = commands.recv() => match command {
                 None => return,
                 Some(Command::Move { target, speed_mm_s, termination, reply }) => {

@@ -1,9 +1,15 @@
-//! The RDT connection state machine (pure, sans-IO).
+//! The RDT connection state machine (pure, sans-IO, time as input).
 //!
-//! Bytes and `now` go in ([`Link::handle_datagram`], [`Link::handle_timeout`]); request bytes
-//! ([`Link::poll_transmit`]), events ([`Link::poll_event`]) and the next deadline
-//! ([`Link::poll_timeout`]) come out. Time is a [`Duration`] since an epoch the caller chooses; the
-//! link never reads a clock.
+//! Run loop (the transport in [`crate::netft::transport`] is one such loop):
+//! 1. make the link with [`Link::new`] and request the stream with [`Link::start`];
+//! 2. feed every received datagram with [`Link::handle_datagram`];
+//! 3. call [`Link::handle_timeout`] whenever `now` reaches [`Link::poll_timeout`] (extra calls are
+//!    no-ops; `None` means no timer is armed);
+//! 4. after every mutation drain [`Link::poll_transmit`] (RDT requests for the box) and
+//!    [`Link::poll_event`] (or [`Link::drain_events`]).
+//!
+//! Time is a [`Duration`] since an epoch chosen by the caller; the link never reads a clock. The
+//! Fanuc link ([`crate::fanuc::link`]) has the same shape.
 //!
 //! Sequence tracking is wrap-aware and keeps four classes apart: in-order, duplicate, late
 //! (out-of-order, arrived after a newer record) and lost. A late record that fills a gap inside the
@@ -15,9 +21,6 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use super::wire::{self, RdtCommand, RdtRecord, RdtRequest, Scaling, Status, WireError};
-
-/// Time as seen by the link: a duration since an epoch chosen by the caller.
-pub type Time = Duration;
 
 /// Width of the reorder window in records (the late-record bitmap).
 pub const REORDER_WINDOW: u32 = 128;
@@ -171,7 +174,7 @@ pub enum Order {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Sample {
     /// When the datagram carrying it was handled.
-    pub received_at: Time,
+    pub received_at: Duration,
     /// Position in the stream.
     pub rdt_sequence: u32,
     /// Device sample number (7000/s).
@@ -189,7 +192,7 @@ pub struct Sample {
 /// Output of the link.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[non_exhaustive]
-pub enum LinkEvent {
+pub enum Event {
     /// A new sample (in order or late).
     Sample(Sample),
     /// The first valid record after a start or a stale period.
@@ -325,7 +328,11 @@ impl SeqTracker {
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 enum Tare {
     Idle,
-    Collecting { until: Time, sum: [f64; 6], n: u32 },
+    Collecting {
+        until: Duration,
+        sum: [f64; 6],
+        n: u32,
+    },
 }
 
 /// The pure RDT connection state machine.
@@ -334,15 +341,15 @@ pub struct Link {
     cfg: LinkConfig,
     state: LinkState,
     transmit: VecDeque<[u8; wire::RDT_REQUEST_LEN]>,
-    events: VecDeque<LinkEvent>,
+    events: VecDeque<Event>,
     seq: SeqTracker,
     restart_pending: bool,
     foreign_restart: bool,
     last_ft: Option<u32>,
     ft_stalled: bool,
-    last_valid_at: Option<Time>,
-    silent_since: Time,
-    next_retry_at: Option<Time>,
+    last_valid_at: Option<Duration>,
+    silent_since: Duration,
+    next_retry_at: Option<Duration>,
     attempts: u32,
     counters: LinkCounters,
     last_status: Status,
@@ -381,7 +388,7 @@ const TRANSMIT_CAPACITY: usize = 8;
 
 /// The earlier of two optional times (an absent one never wins).
 #[inline]
-fn earliest(a: Option<Time>, b: Option<Time>) -> Option<Time> {
+fn earliest(a: Option<Duration>, b: Option<Duration>) -> Option<Duration> {
     match (a, b) {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
@@ -389,9 +396,10 @@ fn earliest(a: Option<Time>, b: Option<Time>) -> Option<Time> {
 }
 
 impl Link {
-    /// A new, idle link.
+    /// A new, idle link at `now` (its socket just opened): nothing is sent and no timer runs until
+    /// [`Link::start`].
     #[must_use]
-    pub fn new(cfg: LinkConfig) -> Self {
+    pub fn new(cfg: LinkConfig, now: Duration) -> Self {
         Self {
             stale_bound: cfg.stale_bound(),
             si_per_count: si_per_count(&cfg.scaling),
@@ -405,7 +413,7 @@ impl Link {
             last_ft: None,
             ft_stalled: false,
             last_valid_at: None,
-            silent_since: Duration::ZERO,
+            silent_since: now,
             next_retry_at: None,
             attempts: 0,
             counters: LinkCounters::default(),
@@ -469,7 +477,7 @@ impl Link {
 
     /// Time of the newest valid record.
     #[must_use]
-    pub const fn last_valid_at(&self) -> Option<Time> {
+    pub const fn last_valid_at(&self) -> Option<Duration> {
         self.last_valid_at
     }
 
@@ -480,7 +488,7 @@ impl Link {
         self.events.len()
     }
 
-    fn push_event(&mut self, ev: LinkEvent) {
+    fn push_event(&mut self, ev: Event) {
         if self.events.len() >= self.cfg.event_capacity.max(1) {
             self.counters.events_dropped += 1;
         } else {
@@ -511,7 +519,7 @@ impl Link {
     }
 
     /// Requests the stream (queues the start request and arms the retry timer).
-    pub fn start(&mut self, now: Time) {
+    pub fn start(&mut self, now: Duration) {
         self.push_transmit(self.start_request());
         self.restart_pending = true;
         self.state = LinkState::Starting;
@@ -521,7 +529,7 @@ impl Link {
     }
 
     /// Stops the stream (queues the stop request, disarms timers).
-    pub fn stop(&mut self, _now: Time) {
+    pub fn stop(&mut self, _now: Duration) {
         self.push_transmit(RdtRequest::new(RdtCommand::Stop));
         self.state = LinkState::Stopped;
         self.next_retry_at = None;
@@ -540,7 +548,7 @@ impl Link {
 
     /// Starts a host-side tare: averages in-order samples over `window` from `now`, then
     /// subtracts the mean.
-    pub fn tare(&mut self, now: Time, window: Duration) {
+    pub fn tare(&mut self, now: Duration, window: Duration) {
         self.tare = Tare::Collecting {
             until: now + window,
             sum: [0.0; 6],
@@ -562,7 +570,7 @@ impl Link {
 
     /// The next event, if any.
     #[inline]
-    pub fn poll_event(&mut self) -> Option<LinkEvent> {
+    pub fn poll_event(&mut self) -> Option<Event> {
         self.events.pop_front()
     }
 
@@ -570,7 +578,7 @@ impl Link {
     /// events in the same order as [`Link::poll_event`] until `None`, without moving each one out
     /// of the queue (a 1 kHz stream of samples is the common case).
     #[inline]
-    pub fn drain_events(&mut self, mut f: impl FnMut(&LinkEvent)) {
+    pub fn drain_events(&mut self, mut f: impl FnMut(&Event)) {
         for event in &self.events {
             f(event);
         }
@@ -583,10 +591,12 @@ impl Link {
         !self.events.is_empty()
     }
 
-    /// The earliest time at which [`Link::handle_timeout`] has work to do.
+    /// The next instant [`Link::handle_timeout`] must be called at: the stale bound while streaming,
+    /// the next start retry, the end of a tare window. `None` while no timer is armed (idle, stopped,
+    /// or a counted stream that ended).
     #[must_use]
     #[inline]
-    pub fn poll_timeout(&self) -> Option<Time> {
+    pub fn poll_timeout(&self) -> Option<Duration> {
         let stale = match self.state {
             LinkState::Streaming => self.last_valid_at.map(|t| t + self.stale_bound),
             _ => None,
@@ -612,7 +622,7 @@ impl Link {
     }
 
     /// Advances timers: staleness, start retries, the tare window.
-    pub fn handle_timeout(&mut self, now: Time) {
+    pub fn handle_timeout(&mut self, now: Duration) {
         if let Tare::Collecting { until, sum, n } = self.tare
             && now >= until
         {
@@ -625,7 +635,7 @@ impl Link {
             self.state = LinkState::Stale;
             self.counters.stale_events += 1;
             self.silent_since = t;
-            self.push_event(LinkEvent::Fault(Fault::Stale {
+            self.push_event(Event::Fault(Fault::Stale {
                 silent_for: now.saturating_sub(t),
             }));
             if self.cfg.sample_count == 0 {
@@ -643,7 +653,7 @@ impl Link {
             self.attempts = self.attempts.saturating_add(1);
             if self.attempts == self.cfg.start_retries.saturating_add(1) {
                 self.state = LinkState::Disconnected;
-                self.push_event(LinkEvent::Fault(Fault::Disconnected {
+                self.push_event(Event::Fault(Fault::Disconnected {
                     attempts: self.attempts - 1,
                 }));
             }
@@ -654,7 +664,7 @@ impl Link {
     fn finish_tare(&mut self, sum: [f64; 6], n: u32) {
         self.tare = Tare::Idle;
         if n == 0 {
-            self.push_event(LinkEvent::TareFailed);
+            self.push_event(Event::TareFailed);
             return;
         }
         let mut bias = [0.0; 6];
@@ -662,19 +672,19 @@ impl Link {
             *b = s / f64::from(n);
         }
         self.bias = bias;
-        self.push_event(LinkEvent::TareDone { bias, samples: n });
+        self.push_event(Event::TareDone { bias, samples: n });
     }
 
     /// Handles one received datagram: N × 36-byte records. Returns the number of records
     /// accepted (in order or late) or the decoding error (also counted and reported as
     /// [`Fault::Malformed`]).
-    pub fn handle_datagram(&mut self, now: Time, bytes: &[u8]) -> Result<usize, WireError> {
+    pub fn handle_datagram(&mut self, now: Duration, bytes: &[u8]) -> Result<usize, WireError> {
         self.counters.datagrams += 1;
         let records = match wire::decode_datagram(bytes) {
             Ok(r) => r,
             Err(e) => {
                 self.counters.malformed_datagrams += 1;
-                self.push_event(LinkEvent::Fault(Fault::Malformed {
+                self.push_event(Event::Fault(Fault::Malformed {
                     len_bytes: bytes.len(),
                 }));
                 return Err(e);
@@ -690,7 +700,7 @@ impl Link {
     }
 
     /// Handles one already-decoded record. Returns true when it was accepted.
-    pub fn handle_record(&mut self, now: Time, rec: &RdtRecord) -> bool {
+    pub fn handle_record(&mut self, now: Duration, rec: &RdtRecord) -> bool {
         self.counters.records += 1;
         let rdt = rec.rdt_sequence;
         if self.restart_pending && rdt <= REORDER_WINDOW {
@@ -725,9 +735,7 @@ impl Link {
                 if rdt <= REORDER_WINDOW && !self.restart_pending && !self.foreign_restart {
                     self.foreign_restart = true;
                     self.counters.unexpected_restarts += 1;
-                    self.push_event(LinkEvent::Fault(Fault::UnexpectedRestart {
-                        rdt_sequence: rdt,
-                    }));
+                    self.push_event(Event::Fault(Fault::UnexpectedRestart { rdt_sequence: rdt }));
                 }
                 return false;
             }
@@ -752,9 +760,9 @@ impl Link {
                 let was_stale = matches!(self.state, LinkState::Stale | LinkState::Disconnected);
                 self.state = LinkState::Streaming;
                 if was_stale {
-                    self.push_event(LinkEvent::Cleared(FaultKind::Stale));
+                    self.push_event(Event::Cleared(FaultKind::Stale));
                 }
-                self.push_event(LinkEvent::Streaming);
+                self.push_event(Event::Streaming);
             }
         }
         // `self.cfg.scaling.to_si(&rec.counts)`, with its two factors computed once.
@@ -796,7 +804,7 @@ impl Link {
         if order == Order::InOrder {
             self.latest = Some(sample);
         }
-        self.push_event(LinkEvent::Sample(sample));
+        self.push_event(Event::Sample(sample));
         true
     }
 
@@ -807,14 +815,14 @@ impl Link {
                 self.counters.ft_stalls += 1;
                 if !self.ft_stalled {
                     self.ft_stalled = true;
-                    self.push_event(LinkEvent::Fault(Fault::FtStall { ft_sequence: ft }));
+                    self.push_event(Event::Fault(Fault::FtStall { ft_sequence: ft }));
                 }
             } else {
                 self.ft_stalled = false;
             }
             if step < 0 {
                 self.counters.reboots += 1;
-                self.push_event(LinkEvent::Fault(Fault::Reboot {
+                self.push_event(Event::Fault(Fault::Reboot {
                     from_ft: last,
                     to_ft: ft,
                 }));
@@ -840,28 +848,28 @@ impl Link {
         if sat != self.saturated {
             self.saturated = sat;
             self.push_event(if sat {
-                LinkEvent::Fault(Fault::Saturation {
+                Event::Fault(Fault::Saturation {
                     status,
                     rdt_sequence: rdt,
                 })
             } else {
-                LinkEvent::Cleared(FaultKind::Saturation)
+                Event::Cleared(FaultKind::Saturation)
             });
         }
         if err != self.device_error {
             self.device_error = err;
             self.push_event(if err {
-                LinkEvent::Fault(Fault::DeviceError { status })
+                Event::Fault(Fault::DeviceError { status })
             } else {
-                LinkEvent::Cleared(FaultKind::DeviceError)
+                Event::Cleared(FaultKind::DeviceError)
             });
         }
         if latch != self.latched {
             self.latched = latch;
             self.push_event(if latch {
-                LinkEvent::Fault(Fault::MonitorLatched { status })
+                Event::Fault(Fault::MonitorLatched { status })
             } else {
-                LinkEvent::Cleared(FaultKind::MonitorLatched)
+                Event::Cleared(FaultKind::MonitorLatched)
             });
         }
     }

@@ -19,8 +19,6 @@ pub mod transport;
 pub mod wire;
 
 pub use config::{ConfigSource, DeviceConfig};
-pub use link::{
-    Fault, FaultKind, Link, LinkConfig, LinkCounters, LinkEvent, LinkState, Order, Sample, Time,
-};
+pub use link::{Event, Fault, FaultKind, Link, LinkConfig, LinkCounters, LinkState, Order, Sample};
 pub use transport::{Diagnostics, NetFtStream, TransportConfig, TransportError};
 pub use wire::{RdtCommand, RdtRecord, RdtRequest, Scaling, Status, WireError};

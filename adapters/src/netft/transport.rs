@@ -23,7 +23,7 @@ use tokio::time::Instant;
 
 use super::config::{ConfigError, DeviceConfig, parse_netftapi2};
 use super::http::Request;
-use super::link::{Link, LinkConfig, LinkCounters, LinkEvent, LinkState, Sample};
+use super::link::{Event, Link, LinkConfig, LinkCounters, LinkState, Sample};
 use super::wire::{self, CalInfo, ForceUnit, RdtCommand, Status, TcpCommand, TorqueUnit};
 
 /// Most datagrams one drain reads before the loop looks at anything else (the runner's and the
@@ -451,7 +451,7 @@ pub struct NetFtStream {
     cmd: mpsc::Sender<Command>,
     latest: watch::Receiver<Option<Sample>>,
     records: Option<mpsc::Receiver<Sample>>,
-    events: Option<mpsc::Receiver<LinkEvent>>,
+    events: Option<mpsc::Receiver<Event>>,
     diag: watch::Receiver<Diagnostics>,
     config: DeviceConfig,
     local_addr: SocketAddr,
@@ -492,7 +492,8 @@ impl NetFtStream {
         let mut link_cfg = cfg.link.clone();
         link_cfg.scaling = device.scaling;
         link_cfg.rdt_rate_hz = device.rdt_rate_hz;
-        let link = Link::new(link_cfg);
+        // The task's epoch is its start: the link is made at its zero.
+        let link = Link::new(link_cfg, Duration::ZERO);
         let (cmd_tx, cmd_rx) = mpsc::channel(64);
         let (latest_tx, latest_rx) = watch::channel(None);
         let (rec_tx, rec_rx) = if cfg.record_capacity > 0 {
@@ -577,7 +578,7 @@ impl NetFtStream {
     }
 
     /// Takes the channel of non-sample events (faults, clears, tare results).
-    pub const fn take_events(&mut self) -> Option<mpsc::Receiver<LinkEvent>> {
+    pub const fn take_events(&mut self) -> Option<mpsc::Receiver<Event>> {
         self.events.take()
     }
 
@@ -613,7 +614,7 @@ impl NetFtStream {
         tokio::time::timeout(timeout, fut).await.ok().flatten()
     }
 
-    /// Host tare over `window` (result arrives as [`LinkEvent::TareDone`]).
+    /// Host tare over `window` (result arrives as [`Event::TareDone`]).
     pub async fn tare(&self, window: Duration) -> Result<(), TransportError> {
         self.send(Command::Tare(window)).await
     }
@@ -660,7 +661,7 @@ struct Task {
     cmd: mpsc::Receiver<Command>,
     latest: watch::Sender<Option<Sample>>,
     records: Option<mpsc::Sender<Sample>>,
-    events: mpsc::Sender<LinkEvent>,
+    events: mpsc::Sender<Event>,
     diag_tx: watch::Sender<Diagnostics>,
     diag: Diagnostics,
     rate_window_start: Duration,
@@ -685,7 +686,7 @@ impl Task {
         let mut newest = None;
         while let Some(ev) = self.link.poll_event() {
             match ev {
-                LinkEvent::Sample(s) => {
+                Event::Sample(s) => {
                     if s.order == super::link::Order::InOrder {
                         newest = Some(s);
                         self.rate_window_count += 1;

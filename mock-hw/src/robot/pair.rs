@@ -94,7 +94,11 @@ impl Pair {
     pub fn run_until(&mut self, until: Duration) {
         self.drain();
         for _ in 0..STEPS_MAX {
-            let mut next = self.link.poll_timeout().min(self.robot.next_deadline());
+            let robot_next = self.robot.next_deadline();
+            let mut next = self
+                .link
+                .poll_timeout()
+                .map_or(robot_next, |t| t.min(robot_next));
             if let Some((t, _)) = self.to_robot.front() {
                 next = next.min(*t);
             }
@@ -117,7 +121,7 @@ impl Pair {
                 }
             }
             self.robot.advance(self.now);
-            if self.now >= self.link.poll_timeout() {
+            if self.link.poll_timeout().is_some_and(|t| self.now >= t) {
                 self.link.handle_timeout(self.now);
             }
             self.drain();

@@ -239,12 +239,15 @@ impl Connection {
             DRAIN_BATCH_MAX,
         )?;
         let epoch = Instant::now();
-        let netft = NetftLink::new(NetftLinkConfig {
-            scaling: device.scaling,
-            rdt_rate_hz: device.rdt_rate_hz,
-            stale_after: Some(Duration::from_millis(cell.netft.stale_after_ms)),
-            ..NetftLinkConfig::default()
-        });
+        let netft = NetftLink::new(
+            NetftLinkConfig {
+                scaling: device.scaling,
+                rdt_rate_hz: device.rdt_rate_hz,
+                stale_after: Some(Duration::from_millis(cell.netft.stale_after_ms)),
+                ..NetftLinkConfig::default()
+            },
+            Duration::ZERO,
+        );
         let fanuc = FanucLink::new(cell.fanuc.link_config(&cell.geometry), Duration::ZERO);
         let sigint = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok();
         // The runner always traces raw bytes; the recorder keeps them when `recording.raw_bytes`
