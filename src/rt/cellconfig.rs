@@ -38,6 +38,32 @@ pub struct CellConfig {
     pub recording: RecordingSection,
     /// `palpate experiment --config`: where each location is.
     pub experiment: ExperimentSection,
+    /// How trials follow each other on one connection.
+    pub protocol: ProtocolSection,
+}
+
+/// The default rest between trials, seconds (harness choice): eight relaxation times (τ ≈ 3.78 s)
+/// of the default phantom, after which e⁻⁸ ≈ 0.03 % of the relaxing part of the previous
+/// indentation's force is still remembered. `docs/world.md` shows what a shorter rest does.
+pub const REST_S_DEFAULT: f64 = 30.0;
+
+/// `[protocol]`: how trials follow each other on one connection.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProtocolSection {
+    /// Seconds from the end of one trial (its retract) to the start of the next on the same
+    /// connection, so that a viscoelastic phantom recovers from the previous indentation and the
+    /// trials are independent, as the world's are (each world trial starts on a rested phantom).
+    /// 0 starts the next trial at once.
+    pub rest_s: f64,
+}
+
+impl Default for ProtocolSection {
+    fn default() -> Self {
+        Self {
+            rest_s: REST_S_DEFAULT,
+        }
+    }
 }
 
 /// `[experiment]`: the palpation site of each location, for `palpate experiment --config`.
@@ -211,6 +237,7 @@ impl Default for CellConfig {
             session,
             recording: RecordingSection::default(),
             experiment: ExperimentSection::default(),
+            protocol: ProtocolSection::default(),
         }
     }
 }
@@ -431,6 +458,13 @@ impl CellConfig {
         if !f.serial.is_empty() && !(1200..=4_000_000).contains(&f.baud_rate) {
             return Err(field("fanuc.baud_rate", f.baud_rate, "1200 to 4000000"));
         }
+        in_range(
+            "protocol.rest_s",
+            self.protocol.rest_s,
+            0.0,
+            3600.0,
+            "0 to 3600 s",
+        )?;
         let g = &self.geometry;
         site_in_range("geometry.site_mm", g.site_mm)?;
         in_range(

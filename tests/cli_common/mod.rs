@@ -121,6 +121,9 @@ post_threshold_window_s = 2.0
 [session.controller.limits]
 max_trial_s = 12.0
 
+[protocol]
+rest_s = 0.5
+
 [recording]
 out_dir = "{out}"
 {extra}

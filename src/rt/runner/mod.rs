@@ -100,6 +100,10 @@ pub struct Connection {
     sigint: Option<tokio::signal::unix::Signal>,
     stats: LoopStats,
     last_arrival: Option<Instant>,
+    /// The rest between two trials (`[protocol] rest_s`).
+    rest: Duration,
+    /// When the last trial on this connection ended (the runner's clock).
+    last_trial_end: Option<Duration>,
 }
 
 impl std::fmt::Debug for Connection {
@@ -172,6 +176,10 @@ pub struct TrialResult {
 pub trait Progress {
     /// The controller entered `phase` at `elapsed` since the trial began.
     fn phase(&mut self, mode: Mode, phase: Phase, elapsed: Duration);
+    /// The connection rests before the next trial; `left` of the rest remains.
+    fn resting(&mut self, left: Duration) {
+        let _ = left;
+    }
 }
 
 /// A progress sink that shows nothing.
@@ -267,6 +275,8 @@ impl Connection {
             sigint,
             stats: LoopStats::default(),
             last_arrival: None,
+            rest: Duration::from_secs_f64(cell.protocol.rest_s),
+            last_trial_end: None,
         })
     }
 
@@ -423,8 +433,30 @@ impl Connection {
         }
     }
 
+    /// Waits, servicing both links and moving nothing, until `[protocol] rest_s` has passed since
+    /// the previous trial on this connection ended: the phantom recovers from that trial's
+    /// indentation. Returns `false` if Ctrl-C ended the wait.
+    pub async fn rest(&mut self, progress: &mut dyn Progress) -> bool {
+        let Some(until) = self.last_trial_end.map(|end| end + self.rest) else {
+            return true;
+        };
+        let sink = &mut crate::host::trace::NullSink;
+        loop {
+            self.service_idle(sink).await;
+            let now = self.now();
+            if now >= until {
+                return true;
+            }
+            progress.resting(until - now);
+            if self.wait(sink, Some(until)).await == Wake::Interrupt {
+                return false;
+            }
+        }
+    }
+
     /// Runs one trial to its end (or until interrupted) and returns how it ended. The links stay
-    /// up for the next trial.
+    /// up for the next trial. A trial that follows another on this connection first rests
+    /// ([`Connection::rest`]); Ctrl-C during the rest ends the trial before anything moves.
     pub async fn run_trial(
         &mut self,
         config: &SessionConfig,
@@ -432,6 +464,18 @@ impl Connection {
         sink: &mut dyn TraceSink,
         progress: &mut dyn Progress,
     ) -> Result<TrialResult, RunnerError> {
+        if !self.rest(progress).await {
+            return Ok(TrialResult {
+                mode,
+                outcome: None,
+                interrupted: true,
+                duration_s: 0.0,
+                samples: 0,
+                faults: Vec::new(),
+                stats: LoopStats::default(),
+                last_request: None,
+            });
+        }
         let t0 = self.now();
         self.host.start_trial(t0, config.clone(), mode, sink)?;
         let mut watch = Watch {
@@ -485,6 +529,7 @@ impl Connection {
             }
         }
         let duration_s = started.elapsed().as_secs_f64();
+        self.last_trial_end = Some(self.now());
         self.stats.set_iterations(&watch.iteration_at);
         let log = self.host.end_trial().unwrap_or_default();
         let mut faults = log.faults;
