@@ -1,5 +1,4 @@
-//! `palpate experiment` and `palpate fit-ar`: the command-line faces of [`crate::analysis::experiment`] and
-//! [`crate::analysis::fitar`].
+//! `palpate experiment`: the command-line face of [`crate::analysis::experiment`].
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -9,7 +8,6 @@ use serde::Serialize;
 
 use super::exit;
 use crate::analysis::experiment::{self, ExperimentError, ExperimentOptions, ExperimentReport};
-use crate::analysis::fitar::{self, FitMethod};
 
 /// `palpate experiment`'s arguments.
 pub(super) struct ExperimentArgs {
@@ -108,7 +106,7 @@ pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
         ..ExperimentOptions::default()
     };
     let cell = match &args.config {
-        Some(path) => match super::load_config(path) {
+        Some(path) => match super::common::load_config(path) {
             Ok(c) => Some(c),
             Err(code) => return code,
         },
@@ -244,34 +242,4 @@ pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
     }
     let _ = std::io::stdout().flush();
     exit::OK
-}
-
-pub(super) fn fit_ar(
-    file: &Path,
-    order: usize,
-    column: &str,
-    method: FitMethod,
-    json: bool,
-) -> i32 {
-    match fitar::fit_file(file, column, order, method) {
-        Ok(report) => {
-            if json {
-                match serde_json::to_string_pretty(&report) {
-                    Ok(text) => println!("{text}"),
-                    Err(e) => {
-                        eprintln!("palpate fit-ar: json: {e}");
-                        return exit::ERROR;
-                    }
-                }
-            } else {
-                print!("{report}");
-            }
-            let _ = std::io::stdout().flush();
-            exit::OK
-        }
-        Err(e) => {
-            eprintln!("palpate {e}");
-            exit::USAGE
-        }
-    }
 }
