@@ -10,13 +10,16 @@
 //! - [`sim`] — **pure**: the seeded virtual-time world (the host plus the device models and a
 //!   network emulator), the fault campaign. Every random choice comes from one printed seed.
 //! - [`rt`] — **IO**: the real-time tokio runner (the host plus sockets, a serial line and the
-//!   clock), MCAP recording, replay (the host plus recorded inputs), the in-process emulators and the
-//!   cell configuration.
+//!   clock), the one-device bench drivers of `palpate netft` and `palpate robot` (the runner's
+//!   transports and the pure links, without a host), MCAP recording, replay (the host plus recorded
+//!   inputs), the in-process emulators and the cell configuration.
 //! - [`analysis`] — the paper's experiment protocol, statistics, figures and AR fitting.
 //! - [`cli`] — the `palpate` command line.
 //!
-//! Nothing outside [`host`] drives the session, the bridge or the links: the world, the runner and
-//! the replay differ only in where the host's inputs come from and where its outputs go.
+//! Nothing outside [`host`] drives the session or the bridge, and no trial runs anywhere else: the
+//! world, the runner and the replay differ only in where the host's inputs come from and where its
+//! outputs go. The bench drivers ([`rt::bench`]) drive one pure link each, with no session, for the
+//! bench tools that look at one device.
 
 pub mod analysis;
 pub mod cli;

@@ -27,7 +27,7 @@ fn the_committed_recording_replays_byte_for_byte() {
     assert_eq!(report.netft.matched, report.netft.recorded, "{report}");
     assert_eq!(
         report.outcome.as_deref(),
-        Some("StaticComplete"),
+        Some("static_complete"),
         "{report}"
     );
 }

@@ -73,7 +73,8 @@ impl Progress for Spinner {
             _ => "autonomous",
         };
         self.message(format!(
-            "{mode}: {phase:?} (trial {:.1} s)",
+            "{mode}: {} (trial {:.1} s)",
+            crate::rt::words::phase(phase),
             elapsed.as_secs_f64()
         ));
     }

@@ -163,7 +163,8 @@ pub(super) fn demo_virtual(opts: DemoOptions) -> i32 {
                 live: opts.live,
                 raw_bytes: false,
                 ..RecorderOptions::default()
-            },
+            }
+            .with_mode(mode),
         ) {
             Ok(r) => r,
             Err(e) => {

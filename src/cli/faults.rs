@@ -118,11 +118,14 @@ fn conclude(report: &CampaignReport, path: &Path, wall_s: f64, threads: usize, j
         print!("{}", crate::sim::campaign::table(report));
         for s in report.scenarios.iter().filter(|s| !s.violations.is_empty()) {
             println!(
-                "VIOLATION #{} {} seed {} {:?} ({}; {}): {}",
+                "VIOLATION #{} {} seed {} {} ({}; {}): {}",
                 s.index,
                 s.class,
                 s.seed,
-                s.mode,
+                match s.mode {
+                    crate::sim::campaign::ScenarioMode::Static => "static",
+                    crate::sim::campaign::ScenarioMode::Autonomous => "autonomous",
+                },
                 s.preset,
                 s.fault,
                 s.violations.join("; ")

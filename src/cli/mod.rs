@@ -1,8 +1,11 @@
 //! The `palpate` command-line tool: `demo`, `mock`, `run`, `check`, `experiment`, `fit-ar`,
-//! `replay`, `faults`. Usage and exit codes: `docs/cli.md`.
+//! `replay`, `faults`, the bench tools `netft` and `robot`, `completions`, `man`. Usage and exit
+//! codes: `docs/cli.md`.
 //!
-//! One file per subcommand; this one holds the clap definitions and the dispatch. Helpers shared by
-//! the trial commands are in `common`, the trial plan in `trials`, the probe report in `probe`.
+//! One file per subcommand; this one holds the clap definitions and the dispatch (the bench tools'
+//! own subcommands are defined in their files). Helpers shared by the trial commands are in
+//! `common`, the trial plan in `trials`, the probe report in `probe`. Human output has units and
+//! fixed precision and no Rust `Debug` text (`crate::rt::words`); `--json` carries the values.
 
 mod check;
 mod common;
@@ -11,10 +14,13 @@ mod experiment;
 mod faults;
 mod fitar;
 mod mock;
+mod netft;
 mod probe;
 mod replay;
 pub mod report;
+mod robot;
 mod run;
+mod shell;
 mod trials;
 
 use std::io::IsTerminal;
@@ -250,6 +256,31 @@ pub enum Command {
         #[arg(long, value_name = "FILE", num_args = 1.., conflicts_with_all = ["seeds", "shard", "seed", "class", "threads"])]
         merge: Vec<PathBuf>,
     },
+    /// The Net F/T sensor alone, through the runner's transport: configuration, a live stream,
+    /// bias, noise statistics, a recording. No robot needed.
+    Netft {
+        /// The sensor tool.
+        #[command(subcommand)]
+        command: netft::NetftCommand,
+    },
+    /// The robot alone, through a trial's Fanuc link and envelope: live status, link round trips,
+    /// one small jog (only with --arm).
+    Robot {
+        /// The robot tool.
+        #[command(subcommand)]
+        command: robot::RobotCommand,
+    },
+    /// Prints a shell completion script on stdout.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Prints the man page (roff) on stdout, or writes one page per subcommand into DIR.
+    Man {
+        /// Write palpate.1 and a page per subcommand into this directory.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
 }
 
 /// Parses the arguments, runs, and returns the process exit code.
@@ -431,5 +462,9 @@ async fn dispatch(cli: Cli) -> i32 {
                 faults::merge(&merge, &out, json)
             }
         }
+        Command::Netft { command } => netft::netft(command, json).await,
+        Command::Robot { command } => robot::robot(command, json).await,
+        Command::Completions { shell } => shell::completions(shell),
+        Command::Man { out } => shell::man(out.as_deref()),
     }
 }

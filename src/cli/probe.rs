@@ -6,36 +6,56 @@ use std::time::Duration;
 
 use serde::Serialize;
 
+use adapters::netft::wire::Status;
+
 use super::exit;
 use crate::rt::runner::{Connection, ProbeReport};
+use crate::rt::words;
 
 pub(super) fn print_probe(p: &ProbeReport) {
     let d = &p.netft_config;
     println!("net f/t:");
     println!(
-        "  configuration from {:?}: {} ({}), counts/force {}, counts/torque {}, RDT rate {} Hz, rcvbuf {} bytes",
-        d.source,
-        d.config_name.as_deref().unwrap_or("-"),
-        d.scaling.force_unit.name(),
+        "  configuration from {}: {}, {} counts per {}, {} counts per {}, RDT rate {} Hz, SO_RCVBUF granted {} bytes",
+        words::config_source(d.source),
+        d.config_name
+            .as_deref()
+            .map_or_else(|| "unnamed".to_owned(), |n| format!("\"{n}\"")),
         d.scaling.counts_per_force,
+        d.scaling.force_unit.name(),
         d.scaling.counts_per_torque,
+        d.scaling.torque_unit.name(),
         d.rdt_rate_hz,
         p.rcvbuf_granted_bytes
     );
     println!(
-        "  {} samples in {:.2} s ({:.0} Hz); latest wrench {:?}, status {:?}",
-        p.samples, p.elapsed_s, p.sample_rate_hz, p.latest_wrench, p.latest_status
+        "  {} samples in {:.2} s ({:.0} Hz)",
+        p.samples, p.elapsed_s, p.sample_rate_hz
     );
+    match (p.latest_wrench, p.latest_status) {
+        (Some(w), Some(status)) => println!(
+            "  latest wrench {}; status {}",
+            words::wrench(&w),
+            Status(status)
+        ),
+        _ => println!("  no force sample received"),
+    }
     for n in &p.netft_notes {
         println!("  note: {n}");
     }
     println!("robot:");
     match &p.robot_status {
-        Some(s) => println!("  status {s:?}; allows motion: {}", s.allows_motion()),
+        Some(s) => println!(
+            "  status: {}; allows motion: {}",
+            words::robot_status(s),
+            if s.allows_motion() { "yes" } else { "no" }
+        ),
         None => println!("  no STATUS received"),
     }
     match p.robot_pose {
-        Some(pose) => println!("  tool pose {pose:?} (mm, deg)"),
+        Some([x, y, z, w, pp, r]) => {
+            println!("  tool pose x {x:.3} y {y:.3} z {z:.3} mm, w {w:.3} p {pp:.3} r {r:.3} deg")
+        }
         None => println!("  no CART_STATE received"),
     }
     if let Some(l) = &p.fanuc_latched {

@@ -10,6 +10,7 @@ use super::probe::{print_probe, print_probe_json, probe_and_close};
 use super::trials::run_plan;
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::runner::Connection;
+use crate::rt::words::{self, num as n};
 
 fn print_plan(cell: &CellConfig, plan: RunMode, threshold_kpa: Option<f64>) {
     let g = &cell.geometry;
@@ -19,35 +20,35 @@ fn print_plan(cell: &CellConfig, plan: RunMode, threshold_kpa: Option<f64>) {
     match plan {
         RunMode::Static => println!(
             "  static indentation to {} mm in {} mm steps, settle {} ms, measure {} ms",
-            c.static_indentation.depth_mm,
-            c.static_indentation.step_mm,
-            c.static_indentation.settle_ms,
-            c.static_indentation.measure_ms
+            n(c.static_indentation.depth_mm),
+            n(c.static_indentation.step_mm),
+            n(c.static_indentation.settle_ms),
+            n(c.static_indentation.measure_ms)
         ),
         RunMode::Autonomous => println!(
             "  autonomous palpation, threshold {} kPa, {} ms iterations, {} mm steps, lateral {} mm at {} Hz, window {} s, max {} s",
-            threshold_kpa.map_or_else(
-                || "(missing: --threshold-kpa)".to_owned(),
-                |k| k.to_string()
-            ),
-            c.autonomous.iteration_ms,
-            c.autonomous.step_mm,
-            c.autonomous.lateral_range_mm,
-            c.autonomous.lateral_frequency_hz,
-            c.autonomous.post_threshold_window_s,
-            c.limits.max_trial_s
+            threshold_kpa.map_or_else(|| "(missing: --threshold-kpa)".to_owned(), n),
+            n(c.autonomous.iteration_ms),
+            n(c.autonomous.step_mm),
+            n(c.autonomous.lateral_range_mm),
+            n(c.autonomous.lateral_frequency_hz),
+            n(c.autonomous.post_threshold_window_s),
+            n(c.limits.max_trial_s)
         ),
         RunMode::Both => println!(
             "  static indentation to {} mm, then autonomous palpation with the static stiffness as threshold ({} ms iterations, window {} s, max {} s)",
-            c.static_indentation.depth_mm,
-            c.autonomous.iteration_ms,
-            c.autonomous.post_threshold_window_s,
-            c.limits.max_trial_s
+            n(c.static_indentation.depth_mm),
+            n(c.autonomous.iteration_ms),
+            n(c.autonomous.post_threshold_window_s),
+            n(c.limits.max_trial_s)
         ),
     }
     println!(
-        "  start {:?} mm, floor z {} mm, depth limit {} mm below contact, force limit {} N",
-        c.geometry.start_mm, c.geometry.z_floor_mm, c.limits.depth_limit_mm, c.limits.force_limit_n
+        "  start {}, floor z {} mm, depth limit {} mm below contact, force limit {} N",
+        words::position_mm(c.geometry.start_mm),
+        n(c.geometry.z_floor_mm),
+        n(c.limits.depth_limit_mm),
+        n(c.limits.force_limit_n)
     );
     println!(
         "envelope (UFRAME {} / UTOOL {}):",
@@ -55,25 +56,25 @@ fn print_plan(cell: &CellConfig, plan: RunMode, threshold_kpa: Option<f64>) {
     );
     println!(
         "  x {} .. {} mm, y {} .. {} mm, z {} .. {} mm, floor z {} mm, step <= {} mm, speed <= {} mm/s",
-        e.x_min_mm,
-        e.x_max_mm,
-        e.y_min_mm,
-        e.y_max_mm,
-        e.z_min_box_mm,
-        e.z_max_mm,
-        e.z_floor_mm,
-        e.step_max_mm,
-        e.speed_max_mm_s
+        n(e.x_min_mm),
+        n(e.x_max_mm),
+        n(e.y_min_mm),
+        n(e.y_max_mm),
+        n(e.z_min_box_mm),
+        n(e.z_max_mm),
+        n(e.z_floor_mm),
+        n(e.step_max_mm),
+        n(e.speed_max_mm_s)
     );
     let s = &cell.session.safety;
     println!(
         "safety monitor: depth <= {} mm below its own surface estimate, force <= {} N, sensor gap <= {} ms, robot gap <= {} ms, iteration gap <= {} ms, retract to z {} mm",
-        s.depth_limit_mm,
-        s.force_limit_n,
-        s.sensor_stale_ms,
-        s.robot_stale_ms,
-        s.iteration_gap_ms_max,
-        s.retract_z_mm
+        n(s.depth_limit_mm),
+        n(s.force_limit_n),
+        n(s.sensor_stale_ms),
+        n(s.robot_stale_ms),
+        n(s.iteration_gap_ms_max),
+        n(s.retract_z_mm)
     );
 }
 

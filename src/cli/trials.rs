@@ -28,7 +28,8 @@ async fn recorded_trial(
     live: Option<SocketAddr>,
     spinner: &mut Spinner,
 ) -> Result<(TrialResult, TrialSummary), i32> {
-    let options = RecorderOptions::real_time(conn.now(), live, cell.recording.raw_bytes);
+    let options =
+        RecorderOptions::real_time(conn.now(), live, cell.recording.raw_bytes).with_mode(mode);
     let mut recorder = Recorder::create(out, name, options).map_err(|e| {
         eprintln!("palpate: {e}");
         exit::ERROR

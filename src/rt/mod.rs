@@ -1,8 +1,10 @@
 //! The real-time side, which does IO: the tokio [`runner`] (the [`crate::host::Host`] plus sockets,
 //! a serial line and the clock), MCAP [`recording`] and reading ([`mcapread`]), [`replay`] (the host
 //! plus a recording's inputs), the in-process emulators of `palpate demo` ([`embedded`]), opt-in
-//! real-time scheduling ([`realtime`]) and the TOML cell configuration ([`cellconfig`]).
+//! real-time scheduling ([`realtime`]), the TOML cell configuration ([`cellconfig`]), the one-device
+//! drivers of the bench tools ([`bench`]) and device states in words ([`words`]).
 
+pub mod bench;
 pub mod cellconfig;
 pub mod embedded;
 pub(crate) mod mcapread;
@@ -10,3 +12,4 @@ pub mod realtime;
 pub mod recording;
 pub mod replay;
 pub mod runner;
+pub mod words;

@@ -37,6 +37,8 @@ pub mod topics {
     pub const EVENT: &str = "/controller/event";
     /// The per-iteration table.
     pub const ITERATION: &str = "/controller/iteration";
+    /// An autonomous trial's stiffness threshold, with every iteration row (for plots).
+    pub const THRESHOLD: &str = "/controller/threshold";
     /// Diagnostics (JSON payload).
     pub const DIAGNOSTICS: &str = "/diagnostics";
     /// The probe pose as a transform, for the 3D panel.
@@ -153,6 +155,40 @@ pub const ITERATION_CSV_HEADER: [&str; 9] = [
     "reached_tolerance",
 ];
 
+/// An autonomous trial's stiffness threshold, logged with every iteration row so that a plot of the
+/// stiffness can show it as a line.
+#[derive(Debug, Clone, PartialEq, Serialize, foxglove::Encode)]
+pub struct ThresholdRecord {
+    /// The threshold, kPa.
+    pub threshold_kpa: f64,
+}
+
+/// What a recording's CSV holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CsvTable {
+    /// The per-iteration table of a trial ([`ITERATION_CSV_HEADER`]).
+    #[default]
+    Iterations,
+    /// Every force sample ([`FORCE_CSV_HEADER`]): a sensor-only recording (`palpate netft record`).
+    Forces,
+}
+
+/// The force CSV's columns, in order: the time of the sample on the run's clock, then the fields
+/// of [`ForceRecord`].
+pub const FORCE_CSV_HEADER: [&str; 11] = [
+    "t_s",
+    "rdt_sequence",
+    "ft_sequence",
+    "status",
+    "fx_n",
+    "fy_n",
+    "fz_n",
+    "tx_nm",
+    "ty_nm",
+    "tz_nm",
+    "normal_force_n",
+];
+
 /// Raw bytes seen on a link.
 #[derive(Debug, Clone, PartialEq, foxglove::Encode)]
 pub struct RawBytesRecord {
@@ -200,6 +236,11 @@ pub struct RecorderOptions {
     pub live: Option<std::net::SocketAddr>,
     /// Record raw link bytes (needed for replay; larger files).
     pub raw_bytes: bool,
+    /// What the CSV holds.
+    pub csv: CsvTable,
+    /// The autonomous trial's stiffness threshold, kPa: logged on `/controller/threshold` with every
+    /// iteration row (None: a static trial, or not known).
+    pub threshold_kpa: Option<f64>,
 }
 
 impl RecorderOptions {
@@ -213,7 +254,19 @@ impl RecorderOptions {
             epoch_unix_ns: unix_ns.saturating_sub(u64::try_from(now.as_nanos()).unwrap_or(0)),
             live,
             raw_bytes,
+            csv: CsvTable::Iterations,
+            threshold_kpa: None,
         }
+    }
+
+    /// These options with the threshold of `mode` (autonomous), for `/controller/threshold`.
+    #[must_use]
+    pub fn with_mode(mut self, mode: controller::Mode) -> Self {
+        self.threshold_kpa = match mode {
+            controller::Mode::Autonomous { threshold_kpa } => Some(threshold_kpa),
+            _ => None,
+        };
+        self
     }
 }
 
@@ -224,6 +277,8 @@ impl Default for RecorderOptions {
             epoch_unix_ns: 1_767_225_600_000_000_000,
             live: None,
             raw_bytes: true,
+            csv: CsvTable::Iterations,
+            threshold_kpa: None,
         }
     }
 }
@@ -233,7 +288,7 @@ impl Default for RecorderOptions {
 pub struct RecordingFiles {
     /// The MCAP file.
     pub mcap: PathBuf,
-    /// The per-iteration CSV.
+    /// The CSV ([`RecorderOptions::csv`] says what it holds).
     pub csv: PathBuf,
 }
 
@@ -250,12 +305,15 @@ pub struct Recorder {
     command: Channel<CommandRecord>,
     event: Channel<JsonRecord>,
     iteration: Channel<IterationRow>,
+    threshold: Channel<ThresholdRecord>,
     diagnostics: Channel<JsonRecord>,
     tf: Channel<FrameTransform>,
     pose: Channel<PoseInFrame>,
     raw: [Channel<RawBytesRecord>; 7],
     messages: u64,
     first_error: Option<RecordingError>,
+    /// When the files were last flushed by [`Recorder::force`] (force tables flush once a second).
+    last_force_flush: Option<Duration>,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -324,7 +382,11 @@ impl Recorder {
         let mut csv = csv::WriterBuilder::new()
             .has_headers(false)
             .from_writer(File::create(&files.csv).map_err(io_err(&files.csv))?);
-        csv.write_record(ITERATION_CSV_HEADER)
+        let header: &[&str] = match options.csv {
+            CsvTable::Iterations => &ITERATION_CSV_HEADER,
+            CsvTable::Forces => &FORCE_CSV_HEADER,
+        };
+        csv.write_record(header)
             .and_then(|()| csv.flush().map_err(csv::Error::from))
             .map_err(|e| RecordingError::Csv {
                 path: files.csv.clone(),
@@ -337,6 +399,7 @@ impl Recorder {
             command: context.channel_builder(topics::COMMAND).build(),
             event: context.channel_builder(topics::EVENT).build(),
             iteration: context.channel_builder(topics::ITERATION).build(),
+            threshold: context.channel_builder(topics::THRESHOLD).build(),
             diagnostics: context.channel_builder(topics::DIAGNOSTICS).build(),
             tf: context.channel_builder(topics::TF).build(),
             pose: context.channel_builder(topics::PROBE_POSE).build(),
@@ -349,6 +412,7 @@ impl Recorder {
             options,
             messages: 0,
             first_error: None,
+            last_force_flush: None,
         })
     }
 
@@ -383,10 +447,41 @@ impl Recorder {
         )
     }
 
-    /// Logs a force sample.
+    /// Logs a force sample (and, with [`CsvTable::Forces`], its CSV row; both files are then
+    /// flushed once a second).
     pub fn force(&mut self, t: Duration, record: &ForceRecord) {
         let at = self.stamp(t);
         self.force.log_with_time(record, at);
+        if self.options.csv == CsvTable::Forces {
+            let row = [
+                format!("{:.6}", t.as_secs_f64()),
+                record.rdt_sequence.to_string(),
+                record.ft_sequence.to_string(),
+                format!("0x{:08x}", record.status),
+                record.fx_n.to_string(),
+                record.fy_n.to_string(),
+                record.fz_n.to_string(),
+                record.tx_nm.to_string(),
+                record.ty_nm.to_string(),
+                record.tz_nm.to_string(),
+                record.normal_force_n.to_string(),
+            ];
+            if let Err(e) = self.csv.write_record(&row) {
+                self.first_error.get_or_insert(RecordingError::Csv {
+                    path: self.files.csv.clone(),
+                    message: e.to_string(),
+                });
+            }
+            if self
+                .last_force_flush
+                .is_none_or(|last| t.saturating_sub(last) >= Duration::from_secs(1))
+            {
+                self.last_force_flush = Some(t);
+                if let Err(e) = self.flush() {
+                    self.first_error.get_or_insert(e);
+                }
+            }
+        }
     }
 
     /// Logs a robot state, and the probe pose for the 3D panel.
@@ -482,6 +577,14 @@ impl Recorder {
     pub fn iteration(&mut self, t: Duration, row: &IterationRow) -> Result<(), RecordingError> {
         let at = self.stamp(t);
         self.iteration.log_with_time(row, at);
+        if let Some(threshold_kpa) = self.options.threshold_kpa {
+            self.messages += 1;
+            self.threshold
+                .log_with_time(&ThresholdRecord { threshold_kpa }, at);
+        }
+        if self.options.csv != CsvTable::Iterations {
+            return self.flush();
+        }
         self.csv.serialize(row).map_err(|e| RecordingError::Csv {
             path: self.files.csv.clone(),
             message: e.to_string(),
@@ -660,6 +763,40 @@ mod tests {
         let files = rec.finish().unwrap();
         let csv = std::fs::read_to_string(&files.csv).unwrap();
         assert_eq!(csv, format!("{}\n", ITERATION_CSV_HEADER.join(",")));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_force_table_recording_has_one_csv_row_per_sample_and_no_iteration_rows() {
+        let dir = temp_dir("forces");
+        let options = RecorderOptions {
+            csv: CsvTable::Forces,
+            ..RecorderOptions::default()
+        };
+        let mut rec = Recorder::create(&dir, "bench", options).unwrap();
+        for i in 0..5_u32 {
+            rec.force(
+                Duration::from_millis(u64::from(i)),
+                &ForceRecord {
+                    fx_n: 0.5,
+                    fy_n: 0.0,
+                    fz_n: f64::from(i),
+                    tx_nm: 0.0,
+                    ty_nm: 0.0,
+                    tz_nm: 0.001,
+                    normal_force_n: -f64::from(i),
+                    rdt_sequence: i + 1,
+                    ft_sequence: 7 * i,
+                    status: 0x8001_0000,
+                },
+            );
+        }
+        let files = rec.finish().unwrap();
+        let csv = std::fs::read_to_string(&files.csv).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines[0], FORCE_CSV_HEADER.join(","));
+        assert_eq!(lines.len(), 6, "{csv}");
+        assert_eq!(lines[3], "0.002000,3,14,0x80010000,0.5,0,2,0,0,0.001,-2");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -354,8 +354,11 @@ pub struct ReplayReport {
     pub requests: usize,
     /// Of them, moves.
     pub moves: usize,
-    /// How the replayed session ended (its reason), if it did.
+    /// How the replayed session ended, if it did: the ending's short name (`static_complete`,
+    /// `completed`, `force_limit`, …).
     pub outcome: Option<String>,
+    /// The ending in words.
+    pub reason: Option<String>,
     /// The motion port.
     pub fanuc: LinkComparison,
     /// The Net F/T requests.
@@ -369,13 +372,16 @@ impl fmt::Display for ReplayReport {
         writeln!(f, "palpate replay: {}", self.file.display())?;
         writeln!(
             f,
-            "  {} trial, {} inputs over {:.3} s, {} requests ({} moves), outcome {}",
+            "  {} trial, {} inputs over {:.3} s, {} requests ({} moves), outcome {}{}",
             self.mode,
             self.inputs,
             self.duration_s,
             self.requests,
             self.moves,
-            self.outcome.as_deref().unwrap_or("(none)")
+            self.outcome.as_deref().unwrap_or("(none)"),
+            self.reason
+                .as_deref()
+                .map_or_else(String::new, |r| format!(" ({r})"))
         )?;
         for (name, c) in [("fanuc tx", &self.fanuc), ("netft tx", &self.netft)] {
             writeln!(
@@ -424,7 +430,7 @@ fn hex(bytes: &[u8]) -> String {
 
 fn describe_fanuc(bytes: &[u8]) -> String {
     match adapters::fanuc::wire::decode_frame(bytes) {
-        Ok((frame, used)) if used == bytes.len() => format!("{frame:?}"),
+        Ok((frame, used)) if used == bytes.len() => crate::rt::words::fanuc_frame(&frame),
         _ => format!("{} bytes {}", bytes.len(), hex(bytes)),
     }
 }
@@ -562,7 +568,8 @@ pub fn replay_sent(file: &Path, recorded: &Recorded) -> Result<(ReplayReport, Se
         duration_s: last_t.saturating_sub(cp.t0).as_secs_f64(),
         requests: sink.requests,
         moves: sink.moves,
-        outcome: host.outcome().map(|o| format!("{:?}", o.outcome.reason)),
+        outcome: host.outcome().map(|o| o.outcome.reason.name().to_owned()),
+        reason: host.outcome().map(|o| o.outcome.reason.describe()),
         fanuc: fanuc_cmp,
         netft: netft_cmp,
         matches,

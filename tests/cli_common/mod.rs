@@ -16,6 +16,8 @@ pub(crate) const BIN: &str = env!("CARGO_BIN_EXE_palpate");
 pub(crate) struct Mock {
     pub(crate) child: Child,
     pub(crate) endpoints: HashMap<String, String>,
+    /// What it printed up to `ready`.
+    pub(crate) lines: Vec<String>,
 }
 
 impl Drop for Mock {
@@ -67,10 +69,12 @@ pub(crate) fn spawn_mock_with(extra: &[&str]) -> Mock {
         }
     });
     let mut endpoints = HashMap::new();
+    let mut lines = Vec::new();
     loop {
         let line = rx
             .recv_timeout(Duration::from_secs(30))
             .expect("palpate mock printed its endpoints");
+        lines.push(line.clone());
         if line.starts_with("ready") {
             break;
         }
@@ -79,7 +83,11 @@ pub(crate) fn spawn_mock_with(extra: &[&str]) -> Mock {
             endpoints.insert((*name).to_owned(), (*addr).to_owned());
         }
     }
-    Mock { child, endpoints }
+    Mock {
+        child,
+        endpoints,
+        lines,
+    }
 }
 
 impl Mock {
@@ -136,6 +144,66 @@ out_dir = "{out}"
         std::fs::write(&path, text).expect("write config");
         path
     }
+}
+
+/// Runs the binary with `args` and returns the exit code, stdout and stderr.
+pub(crate) fn palpate(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(BIN).args(args).output().expect("run palpate");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Starts the binary with `args`, waits (at most 60 s) until a line of its stdout contains
+/// `ready_when`, sends it SIGINT and returns its exit code and everything it printed on stdout.
+pub(crate) fn interrupt_when(args: &[&str], ready_when: &str) -> (i32, String) {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawn palpate");
+    let stdout = child.stdout.take().expect("stdout");
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut printed = Vec::new();
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(60))
+            .unwrap_or_else(|_| panic!("{args:?} printed {ready_when:?}: {printed:?}"));
+        let ready = line.contains(ready_when);
+        printed.push(line);
+        if ready {
+            break;
+        }
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill -INT");
+    assert!(status.success());
+    let (done_tx, done_rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = done_tx.send(child.wait());
+    });
+    let exit = done_rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("it exited after SIGINT")
+        .expect("wait");
+    // The reader thread ends with the pipe.
+    while let Ok(line) = rx.recv_timeout(Duration::from_secs(5)) {
+        printed.push(line);
+    }
+    (exit.code().unwrap_or(-1), printed.join("\n"))
 }
 
 /// A fresh temporary directory for one test.

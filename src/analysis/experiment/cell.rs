@@ -153,7 +153,8 @@ impl TrialRunner for CellTrialRunner {
             let mut recorder = Recorder::create(
                 &self.trials_dir,
                 &name,
-                RecorderOptions::real_time(conn.now(), None, cell.recording.raw_bytes),
+                RecorderOptions::real_time(conn.now(), None, cell.recording.raw_bytes)
+                    .with_mode(mode),
             )
             .map_err(|e| fail(e.to_string()))?;
             let mut collect = Collect::default();

@@ -132,9 +132,9 @@ pub struct ProbeReport {
     pub robot_allows_motion: Option<bool>,
     /// The robot's reported tool position, mm, and orientation, degrees.
     pub robot_pose: Option<[f64; 6]>,
-    /// The Fanuc link's latched fault, if any (text).
+    /// The Fanuc link's latched fault, if any, in words.
     pub fanuc_latched: Option<String>,
-    /// Net F/T warnings and faults seen.
+    /// Net F/T warnings and faults seen, in words.
     pub netft_notes: Vec<String>,
     /// How long the probe took, seconds.
     pub elapsed_s: f64,
@@ -392,7 +392,7 @@ impl Connection {
         let netft_notes = standby
             .netft_notes
             .iter()
-            .map(|n| format!("{n:?}"))
+            .map(crate::rt::words::netft_event)
             .collect();
         let fanuc = self.host.fanuc();
         let status = fanuc.latest_status().map(|(_, s)| s);
@@ -414,7 +414,7 @@ impl Connection {
                 let p = s.pose;
                 [p.x_mm, p.y_mm, p.z_mm, p.w_deg, p.p_deg, p.r_deg].map(f64::from)
             }),
-            fanuc_latched: fanuc.latched().map(ToString::to_string),
+            fanuc_latched: fanuc.latched().map(crate::rt::words::fanuc_fault),
             netft_notes,
             elapsed_s: elapsed.as_secs_f64(),
         }
@@ -541,7 +541,7 @@ impl Connection {
             .standby()
             .fanuc_events
             .iter()
-            .map(|e| format!("{e:?}"))
+            .map(crate::rt::words::fanuc_event)
             .collect()
     }
 }
