@@ -48,7 +48,7 @@ fn a_traced_world_trial_replays_byte_for_byte() {
         assert!(!sent.netft_tx.is_empty(), "the RDT stream was started");
         assert_eq!(
             replayed.outcome,
-            report.outcome.map(|o| format!("{:?}", o.outcome.reason)),
+            report.outcome.map(|o| o.outcome.reason.name().to_owned()),
             "{mode:?}: the replayed session ends as the world's did"
         );
     }
