@@ -1,26 +1,36 @@
 //! The `palpate` command-line tool: `demo`, `mock`, `run`, `check`, `experiment`, `fit-ar`,
-//! `faults`. Usage and exit codes: `docs/cli.md`.
+//! `replay`, `faults`, the bench tools `netft` and `robot`, `completions`, `man`. Usage and exit
+//! codes: `docs/cli.md`.
+//!
+//! One file per subcommand; this one holds the clap definitions and the dispatch (the bench tools'
+//! own subcommands are defined in their files). Helpers shared by the trial commands are in
+//! `common`, the trial plan in `trials`, the probe report in `probe`. Human output has units and
+//! fixed precision and no Rust `Debug` text (`crate::rt::words`); `--json` carries the values.
 
+mod check;
+mod common;
+mod demo;
 mod experiment;
 mod faults;
+mod fitar;
+mod mock;
+mod netft;
+mod probe;
+mod replay;
 pub mod report;
+mod robot;
+mod run;
+mod shell;
+mod trials;
 
-use std::io::{IsTerminal, Write};
-use std::net::{IpAddr, SocketAddr};
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::io::IsTerminal;
+use std::net::SocketAddr;
+use std::path::PathBuf;
 
 use clap::{Parser, Subcommand, ValueEnum};
-use controller::{EndReason, Mode, Phase};
 use mock_hw::phantom::Preset;
-use serde::Serialize;
 
-use crate::host::session::SessionOutcome;
-use crate::rt::cellconfig::CellConfig;
-use crate::rt::embedded::{EmulatorAddrs, EmulatorFaults, EmulatorOptions, Emulators};
-use crate::rt::recording::{Recorder, RecorderOptions};
-use crate::rt::runner::{Connection, ProbeReport, Progress, TrialResult};
-use report::{Collector, Tee, TrialSummary};
+use crate::rt::embedded::EmulatorAddrs;
 
 /// Exit codes (documented in `docs/cli.md`).
 pub mod exit {
@@ -246,6 +256,31 @@ pub enum Command {
         #[arg(long, value_name = "FILE", num_args = 1.., conflicts_with_all = ["seeds", "shard", "seed", "class", "threads"])]
         merge: Vec<PathBuf>,
     },
+    /// The Net F/T sensor alone, through the runner's transport: configuration, a live stream,
+    /// bias, noise statistics, a recording. No robot needed.
+    Netft {
+        /// The sensor tool.
+        #[command(subcommand)]
+        command: netft::NetftCommand,
+    },
+    /// The robot alone, through a trial's Fanuc link and envelope: live status, link round trips,
+    /// one small jog (only with --arm).
+    Robot {
+        /// The robot tool.
+        #[command(subcommand)]
+        command: robot::RobotCommand,
+    },
+    /// Prints a shell completion script on stdout.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Prints the man page (roff) on stdout, or writes one page per subcommand into DIR.
+    Man {
+        /// Write palpate.1 and a page per subcommand into this directory.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
 }
 
 /// Parses the arguments, runs, and returns the process exit code.
@@ -313,7 +348,7 @@ async fn dispatch(cli: Cli) -> i32 {
             max_trial_s,
             window_s,
         } => {
-            let opts = DemoOptions {
+            let opts = demo::DemoOptions {
                 phantom,
                 out,
                 seed,
@@ -323,9 +358,9 @@ async fn dispatch(cli: Cli) -> i32 {
                 json,
             };
             if virtual_time {
-                demo_virtual(opts)
+                demo::demo_virtual(opts)
             } else {
-                demo_real(opts).await
+                demo::demo_real(opts).await
             }
         }
         Command::Mock {
@@ -347,7 +382,7 @@ async fn dispatch(cli: Cli) -> i32 {
                 netft_tcp,
                 netft_http,
             };
-            mock(phantom, addrs, serial, faults, allow_remote, seed).await
+            mock::mock(phantom, addrs, serial, faults, allow_remote, seed).await
         }
         Command::Run {
             config,
@@ -356,8 +391,8 @@ async fn dispatch(cli: Cli) -> i32 {
             threshold_kpa,
             out,
             live,
-        } => run(&config, mode, arm, threshold_kpa, out, live, json).await,
-        Command::Check { config } => check(&config, json).await,
+        } => run::run(&config, mode, arm, threshold_kpa, out, live, json).await,
+        Command::Check { config } => check::check(&config, json).await,
         Command::Experiment {
             world: _,
             config,
@@ -400,8 +435,8 @@ async fn dispatch(cli: Cli) -> i32 {
             order,
             column,
             method,
-        } => experiment::fit_ar(&file, order, &column, method, json),
-        Command::Replay { file } => replay(&file, json),
+        } => fitar::fit_ar(&file, order, &column, method, json),
+        Command::Replay { file } => replay::replay(&file, json),
         Command::Faults {
             seeds,
             shard,
@@ -427,907 +462,9 @@ async fn dispatch(cli: Cli) -> i32 {
                 faults::merge(&merge, &out, json)
             }
         }
-    }
-}
-
-struct DemoOptions {
-    phantom: Preset,
-    out: PathBuf,
-    seed: u64,
-    live: Option<SocketAddr>,
-    max_trial_s: Option<f64>,
-    window_s: Option<f64>,
-    json: bool,
-}
-
-fn load_config(path: &Path) -> Result<CellConfig, i32> {
-    CellConfig::load(path).map_err(|e| {
-        eprintln!("palpate: config: {e}");
-        exit::USAGE
-    })
-}
-
-fn check_live(live: Option<SocketAddr>) -> Result<(), i32> {
-    if let Some(addr) = live
-        && !addr.ip().is_loopback()
-    {
-        eprintln!("palpate: --live {addr}: the live view serves loopback addresses only");
-        return Err(exit::USAGE);
-    }
-    Ok(())
-}
-
-/// A spinner with phase and elapsed time, on a TTY only and never with `--json`.
-struct Spinner {
-    bar: Option<indicatif::ProgressBar>,
-}
-
-impl Spinner {
-    fn new(json: bool) -> Self {
-        let bar = (!json && std::io::stderr().is_terminal()).then(|| {
-            let bar = indicatif::ProgressBar::new_spinner();
-            if let Ok(style) =
-                indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
-            {
-                bar.set_style(style);
-            }
-            bar.enable_steady_tick(Duration::from_millis(120));
-            bar
-        });
-        Self { bar }
-    }
-
-    fn message(&self, msg: String) {
-        if let Some(b) = &self.bar {
-            b.set_message(msg);
-        }
-    }
-
-    fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
-        }
-    }
-}
-
-impl Progress for Spinner {
-    fn phase(&mut self, mode: Mode, phase: Phase, elapsed: Duration) {
-        let mode = match mode {
-            Mode::Static => "static",
-            _ => "autonomous",
-        };
-        self.message(format!(
-            "{mode}: {phase:?} (trial {:.1} s)",
-            elapsed.as_secs_f64()
-        ));
-    }
-}
-
-/// The JSON summary printed with `--json`.
-#[derive(Debug, Serialize)]
-struct JsonSummary<'a> {
-    command: &'static str,
-    seed: Option<u64>,
-    phantom: Option<&'static str>,
-    clock: &'static str,
-    /// Total duration over all trials, seconds (simulated or real, see `clock`).
-    duration_s: f64,
-    /// The last trial's outcome name.
-    outcome: String,
-    /// The last trial's outcome in words.
-    reason: String,
-    trials: &'a [TrialSummary],
-    out_dir: Option<&'a Path>,
-    exit_code: i32,
-}
-
-fn exit_code_for(outcome: Option<&SessionOutcome>, interrupted: bool) -> i32 {
-    if interrupted {
-        return exit::INTERRUPTED;
-    }
-    let Some(o) = outcome else {
-        return exit::DEVICE;
-    };
-    match &o.safety_violation {
-        // A stale or faulty device seen by the monitor's watchdogs is a device fault.
-        Some(
-            crate::host::safety::Violation::SensorStale { .. }
-            | crate::host::safety::Violation::RobotStale { .. }
-            | crate::host::safety::Violation::SensorFault,
-        ) => return exit::DEVICE,
-        Some(_) => return exit::SAFETY,
-        None => {}
-    }
-    match &o.outcome.reason {
-        EndReason::Completed | EndReason::StaticComplete | EndReason::MaxDuration => exit::OK,
-        EndReason::ForceLimit { .. }
-        | EndReason::DepthLimit { .. }
-        | EndReason::FloorReached { .. } => exit::SAFETY,
-        EndReason::ContactNotFound { .. } => exit::NO_RESULT,
-        _ => exit::DEVICE,
-    }
-}
-
-#[allow(
-    clippy::too_many_arguments,
-    reason = "the summary's fields, one call per command"
-)]
-fn finish(
-    command: &'static str,
-    json: bool,
-    seed: Option<u64>,
-    phantom: Option<Preset>,
-    clock: &'static str,
-    trials: &[TrialSummary],
-    out_dir: Option<&Path>,
-    code: i32,
-) -> i32 {
-    let last = trials.last();
-    if json {
-        let summary = JsonSummary {
-            command,
-            seed,
-            phantom: phantom.map(Preset::name),
-            clock,
-            duration_s: trials.iter().map(|t| t.duration_s).sum(),
-            outcome: last.map_or_else(|| "none".into(), |t| t.outcome.clone()),
-            reason: last.map_or_else(String::new, |t| t.reason.clone()),
-            trials,
-            out_dir,
-            exit_code: code,
-        };
-        match serde_json::to_string_pretty(&summary) {
-            Ok(text) => println!("{text}"),
-            Err(e) => eprintln!("palpate: json: {e}"),
-        }
-    } else {
-        print!("{}", report::table(trials));
-        if let Some(dir) = out_dir {
-            println!("recordings and figures: {}", dir.display());
-        }
-        match code {
-            exit::OK => {}
-            exit::INTERRUPTED => eprintln!(
-                "palpate: interrupted: the probe was retracted and the files closed (exit {code})"
-            ),
-            exit::SAFETY => eprintln!("palpate: safety abort (exit {code}): see the faults above"),
-            exit::DEVICE => eprintln!("palpate: device fault (exit {code}): see the faults above"),
-            exit::NO_RESULT => eprintln!("palpate: no result (exit {code})"),
-            _ => {}
-        }
-    }
-    let _ = std::io::stdout().flush();
-    code
-}
-
-fn replay(file: &Path, json: bool) -> i32 {
-    match crate::rt::replay::replay_file(file) {
-        Ok(report) => {
-            if json {
-                match serde_json::to_string_pretty(&report) {
-                    Ok(text) => println!("{text}"),
-                    Err(e) => {
-                        eprintln!("palpate replay: {e}");
-                        return exit::ERROR;
-                    }
-                }
-            } else {
-                println!("{report}");
-            }
-            if report.matches {
-                exit::OK
-            } else {
-                exit::REPLAY_MISMATCH
-            }
-        }
-        Err(e) => {
-            eprintln!("palpate: {e}");
-            match e {
-                crate::rt::replay::ReplayError::Io { .. } => exit::ERROR,
-                _ => exit::USAGE,
-            }
-        }
-    }
-}
-
-/// Runs one trial on a connection with a recording and figures.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "one call site per command; a struct adds nothing"
-)]
-async fn recorded_trial(
-    conn: &mut Connection,
-    cell: &CellConfig,
-    mode: Mode,
-    name: &str,
-    out: &Path,
-    live: Option<SocketAddr>,
-    spinner: &mut Spinner,
-) -> Result<(TrialResult, TrialSummary), i32> {
-    let options = RecorderOptions::real_time(conn.now(), live, cell.recording.raw_bytes);
-    let mut recorder = Recorder::create(out, name, options).map_err(|e| {
-        eprintln!("palpate: {e}");
-        exit::ERROR
-    })?;
-    let mut collector = Collector::default();
-    let result = {
-        let mut tee = Tee {
-            a: &mut recorder,
-            b: &mut collector,
-        };
-        conn.run_trial(&cell.session, mode, &mut tee, spinner).await
-    };
-    let result = match result {
-        Ok(r) => r,
-        Err(e) => {
-            let _ = recorder.finish();
-            eprintln!("palpate: {e}");
-            return Err(if e.is_device_fault() {
-                exit::DEVICE
-            } else {
-                exit::USAGE
-            });
-        }
-    };
-    let mut summary = TrialSummary::new(
-        mode,
-        result.outcome.as_ref(),
-        result.duration_s,
-        "real",
-        result.interrupted,
-    );
-    summary.faults = result.faults.clone();
-    summary.latency_p50_us = result.stats.latency_us(50.0);
-    summary.latency_p99_us = result.stats.latency_us(99.0);
-    summary.jitter_p99_ms = result
-        .stats
-        .jitter_ms(99.0, cell.session.controller.autonomous.iteration_ms);
-    match recorder.finish() {
-        Ok(files) => {
-            summary.files.push(files.mcap);
-            summary.files.push(files.csv);
-        }
-        Err(e) => {
-            eprintln!("palpate: {e}");
-            return Err(exit::ERROR);
-        }
-    }
-    let threshold = match mode {
-        Mode::Autonomous { threshold_kpa } => Some(threshold_kpa),
-        _ => None,
-    };
-    match collector.write_figures(out, name, threshold) {
-        Ok(paths) => summary.files.extend(paths),
-        Err(e) => eprintln!("palpate: figures: {e}"),
-    }
-    Ok((result, summary))
-}
-
-/// Runs the plan (static, autonomous or both) on a connection; returns the summaries and the code.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "one call per command; a struct adds nothing"
-)]
-async fn run_plan(
-    conn: &mut Connection,
-    cell: &CellConfig,
-    autonomous_cell: &CellConfig,
-    plan: RunMode,
-    threshold_kpa: Option<f64>,
-    out: &Path,
-    live: Option<SocketAddr>,
-    json: bool,
-) -> (Vec<TrialSummary>, i32) {
-    let mut spinner = Spinner::new(json);
-    let mut trials = Vec::new();
-    let mut threshold = threshold_kpa;
-    let mut code = exit::OK;
-    if matches!(plan, RunMode::Static | RunMode::Both) {
-        spinner.message("static: starting".into());
-        match recorded_trial(conn, cell, Mode::Static, "static", out, live, &mut spinner).await {
-            Ok((result, summary)) => {
-                code = exit_code_for(result.outcome.as_ref(), result.interrupted);
-                threshold = result
-                    .outcome
-                    .as_ref()
-                    .and_then(|o| o.outcome.summary.threshold_kpa);
-                trials.push(summary);
-            }
-            Err(c) => code = c,
-        }
-        if code == exit::OK && plan == RunMode::Both && threshold.is_none() {
-            eprintln!(
-                "palpate: the static trial gave no stiffness: no threshold for the autonomous trial"
-            );
-            code = exit::NO_RESULT;
-        }
-    }
-    if code == exit::OK && matches!(plan, RunMode::Autonomous | RunMode::Both) {
-        if let Some(threshold_kpa) = threshold {
-            spinner.message("autonomous: starting".into());
-            let mode = Mode::Autonomous { threshold_kpa };
-            match recorded_trial(
-                conn,
-                autonomous_cell,
-                mode,
-                "autonomous",
-                out,
-                live,
-                &mut spinner,
-            )
-            .await
-            {
-                Ok((result, summary)) => {
-                    code = exit_code_for(result.outcome.as_ref(), result.interrupted);
-                    trials.push(summary);
-                }
-                Err(c) => code = c,
-            }
-        } else {
-            eprintln!("palpate: --mode autonomous needs --threshold-kpa");
-            code = exit::USAGE;
-        }
-    }
-    spinner.finish();
-    (trials, code)
-}
-
-async fn demo_real(opts: DemoOptions) -> i32 {
-    if let Err(c) = check_live(opts.live) {
-        return c;
-    }
-    let mut cell = CellConfig::default();
-    cell.session.controller.ar.seed = opts.seed;
-    let mut autonomous_cell = cell.clone();
-    if let Some(s) = opts.max_trial_s {
-        autonomous_cell.session.controller.limits.max_trial_s = s;
-    }
-    if let Some(s) = opts.window_s {
-        autonomous_cell
-            .session
-            .controller
-            .autonomous
-            .post_threshold_window_s = s;
-    }
-    if let Err(e) = autonomous_cell.validate() {
-        eprintln!("palpate: {e}");
-        return exit::USAGE;
-    }
-    let emulators = match Emulators::spawn(EmulatorOptions::for_cell(
-        &cell,
-        opts.phantom,
-        opts.seed,
-        EmulatorAddrs::ephemeral(),
-    ))
-    .await
-    {
-        Ok(e) => e,
-        Err(e) => {
-            eprintln!("palpate: emulators: {e}");
-            return exit::ERROR;
-        }
-    };
-    emulators.addrs().apply_to(&mut cell);
-    emulators.addrs().apply_to(&mut autonomous_cell);
-    if !opts.json {
-        println!(
-            "palpate demo: phantom {}, seed {}, real time; emulators on {} (robot) and {} (Net F/T)",
-            opts.phantom,
-            opts.seed,
-            cell.fanuc.motion,
-            emulators.addrs().netft_rdt
-        );
-    }
-    let mut conn = match Connection::connect(&cell).await {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("palpate: {e}");
-            emulators.shutdown().await;
-            return exit::DEVICE;
-        }
-    };
-    let (trials, code) = run_plan(
-        &mut conn,
-        &cell,
-        &autonomous_cell,
-        RunMode::Both,
-        None,
-        &opts.out,
-        opts.live,
-        opts.json,
-    )
-    .await;
-    conn.close(&mut crate::host::trace::NullSink).await;
-    emulators.shutdown().await;
-    finish(
-        "demo",
-        opts.json,
-        Some(opts.seed),
-        Some(opts.phantom),
-        "real",
-        &trials,
-        Some(&opts.out),
-        code,
-    )
-}
-
-fn demo_virtual(opts: DemoOptions) -> i32 {
-    use crate::sim::world::{World, WorldConfig};
-    let spinner = Spinner::new(opts.json);
-    let mut base = WorldConfig {
-        seed: opts.seed,
-        preset: opts.phantom,
-        ..WorldConfig::default()
-    };
-    base.session.controller.ar.seed = opts.seed;
-    let mut autonomous = base.clone();
-    if let Some(s) = opts.max_trial_s {
-        autonomous.session.controller.limits.max_trial_s = s;
-    }
-    if let Some(s) = opts.window_s {
-        autonomous
-            .session
-            .controller
-            .autonomous
-            .post_threshold_window_s = s;
-    }
-    let mut trials = Vec::new();
-    let mut code = exit::OK;
-    let mut threshold = None;
-    for (name, which) in [
-        ("static", RunMode::Static),
-        ("autonomous", RunMode::Autonomous),
-    ] {
-        let mode = match (which, threshold) {
-            (RunMode::Static, _) => Mode::Static,
-            (_, Some(threshold_kpa)) => Mode::Autonomous { threshold_kpa },
-            (_, None) => {
-                eprintln!("palpate: the static trial gave no stiffness: no threshold");
-                code = exit::NO_RESULT;
-                break;
-            }
-        };
-        spinner.message(format!("{name}: simulating"));
-        let config = if which == RunMode::Static {
-            base.clone()
-        } else {
-            autonomous.clone()
-        };
-        let mut world = match World::new(config, mode) {
-            Ok(w) => w,
-            Err(e) => {
-                eprintln!("palpate: {e}");
-                code = exit::USAGE;
-                break;
-            }
-        };
-        let mut recorder = match Recorder::create(
-            &opts.out,
-            name,
-            RecorderOptions {
-                live: opts.live,
-                raw_bytes: false,
-                ..RecorderOptions::default()
-            },
-        ) {
-            Ok(r) => r,
-            Err(e) => {
-                eprintln!("palpate: {e}");
-                code = exit::ERROR;
-                break;
-            }
-        };
-        let mut collector = Collector::default();
-        let report = {
-            let mut tee = Tee {
-                a: &mut recorder,
-                b: &mut collector,
-            };
-            world.run(&mut tee)
-        };
-        let mut summary = TrialSummary::new(
-            mode,
-            report.outcome.as_ref(),
-            report.sim_s,
-            "simulated",
-            false,
-        );
-        if let Some(v) = report
-            .outcome
-            .as_ref()
-            .and_then(|o| o.safety_violation.as_ref())
-        {
-            summary.faults.push(format!("safety monitor: {v}"));
-        }
-        match recorder.finish() {
-            Ok(files) => {
-                summary.files.push(files.mcap);
-                summary.files.push(files.csv);
-            }
-            Err(e) => {
-                eprintln!("palpate: {e}");
-                code = exit::ERROR;
-            }
-        }
-        let figure_threshold = match mode {
-            Mode::Autonomous { threshold_kpa } => Some(threshold_kpa),
-            _ => None,
-        };
-        match collector.write_figures(&opts.out, name, figure_threshold) {
-            Ok(paths) => summary.files.extend(paths),
-            Err(e) => eprintln!("palpate: figures: {e}"),
-        }
-        let c = exit_code_for(report.outcome.as_ref(), false);
-        threshold = report
-            .outcome
-            .as_ref()
-            .and_then(|o| o.outcome.summary.threshold_kpa);
-        trials.push(summary);
-        if code == exit::OK {
-            code = c;
-        }
-        if code != exit::OK {
-            break;
-        }
-    }
-    spinner.finish();
-    if !opts.json {
-        println!(
-            "palpate demo --virtual: phantom {}, seed {} (simulated time)",
-            opts.phantom, opts.seed
-        );
-    }
-    finish(
-        "demo",
-        opts.json,
-        Some(opts.seed),
-        Some(opts.phantom),
-        "simulated",
-        &trials,
-        Some(&opts.out),
-        code,
-    )
-}
-
-async fn mock(
-    phantom: Preset,
-    addrs: EmulatorAddrs,
-    serial: bool,
-    faults: Option<PathBuf>,
-    allow_remote: bool,
-    seed: u64,
-) -> i32 {
-    for (name, protocol, addr, flag) in addrs.endpoints() {
-        if !addr.ip().is_loopback() && !allow_remote {
-            eprintln!(
-                "palpate mock: {name} {protocol} {addr} is not a loopback address; pass --allow-remote to serve it, or {flag} 127.0.0.1:PORT"
-            );
-            return exit::USAGE;
-        }
-    }
-    let faults = match faults {
-        None => EmulatorFaults::default(),
-        Some(path) => match std::fs::read_to_string(&path) {
-            Ok(text) => match toml::from_str::<EmulatorFaults>(&text) {
-                Ok(f) => {
-                    if let Err(e) = f.validate() {
-                        eprintln!("palpate mock: {}: {e}", path.display());
-                        return exit::USAGE;
-                    }
-                    f
-                }
-                Err(e) => {
-                    eprintln!(
-                        "palpate mock: {}: {}",
-                        path.display(),
-                        e.to_string().trim_end()
-                    );
-                    return exit::USAGE;
-                }
-            },
-            Err(e) => {
-                eprintln!("palpate mock: {}: {e}", path.display());
-                return exit::USAGE;
-            }
-        },
-    };
-    let cell = CellConfig::default();
-    let mut options = EmulatorOptions::for_cell(&cell, phantom, seed, addrs);
-    options.faults = faults.clone();
-    let emulators = match Emulators::spawn(options).await {
-        Ok(e) => e,
-        Err(e) => {
-            eprintln!("palpate mock: {e}");
-            return exit::ERROR;
-        }
-    };
-    let mut out = std::io::stdout();
-    for (name, protocol, addr, _) in emulators.addrs().endpoints() {
-        let _ = writeln!(out, "{name} {protocol} {addr}");
-    }
-    // The serial robot is a second, independent robot emulator on a pseudo-terminal.
-    let mut serial_robot = None;
-    if serial {
-        use tokio_serial::SerialPort;
-        let robot = crate::rt::embedded::robot_config(&cell.geometry, seed);
-        match mock_hw::robot::spawn_pty(robot, faults.robot.unwrap_or_default()) {
-            Ok((server, mut client)) => {
-                let _ = client.set_exclusive(false);
-                match client.name() {
-                    Some(path) => {
-                        let _ = writeln!(out, "fanuc-serial pty {path}");
-                    }
-                    None => eprintln!("palpate mock: the pseudo-terminal has no path"),
-                }
-                serial_robot = Some((server, client));
-            }
-            Err(e) => eprintln!("palpate mock: --serial: {e}"),
-        }
-    }
-    let _ = writeln!(out, "ready (Ctrl-C to stop)");
-    let _ = out.flush();
-    let _ = tokio::signal::ctrl_c().await;
-    if let Some((server, _client)) = serial_robot {
-        server.shutdown().await;
-    }
-    emulators.shutdown().await;
-    eprintln!("palpate mock: stopped");
-    exit::OK
-}
-
-fn print_plan(cell: &CellConfig, plan: RunMode, threshold_kpa: Option<f64>) {
-    let g = &cell.geometry;
-    let e = g.envelope();
-    let c = &cell.session.controller;
-    println!("plan:");
-    match plan {
-        RunMode::Static => println!(
-            "  static indentation to {} mm in {} mm steps, settle {} ms, measure {} ms",
-            c.static_indentation.depth_mm,
-            c.static_indentation.step_mm,
-            c.static_indentation.settle_ms,
-            c.static_indentation.measure_ms
-        ),
-        RunMode::Autonomous => println!(
-            "  autonomous palpation, threshold {} kPa, {} ms iterations, {} mm steps, lateral {} mm at {} Hz, window {} s, max {} s",
-            threshold_kpa.map_or_else(
-                || "(missing: --threshold-kpa)".to_owned(),
-                |k| k.to_string()
-            ),
-            c.autonomous.iteration_ms,
-            c.autonomous.step_mm,
-            c.autonomous.lateral_range_mm,
-            c.autonomous.lateral_frequency_hz,
-            c.autonomous.post_threshold_window_s,
-            c.limits.max_trial_s
-        ),
-        RunMode::Both => println!(
-            "  static indentation to {} mm, then autonomous palpation with the static stiffness as threshold ({} ms iterations, window {} s, max {} s)",
-            c.static_indentation.depth_mm,
-            c.autonomous.iteration_ms,
-            c.autonomous.post_threshold_window_s,
-            c.limits.max_trial_s
-        ),
-    }
-    println!(
-        "  start {:?} mm, floor z {} mm, depth limit {} mm below contact, force limit {} N",
-        c.geometry.start_mm, c.geometry.z_floor_mm, c.limits.depth_limit_mm, c.limits.force_limit_n
-    );
-    println!(
-        "envelope (UFRAME {} / UTOOL {}):",
-        cell.fanuc.uframe, cell.fanuc.utool
-    );
-    println!(
-        "  x {} .. {} mm, y {} .. {} mm, z {} .. {} mm, floor z {} mm, step <= {} mm, speed <= {} mm/s",
-        e.x_min_mm,
-        e.x_max_mm,
-        e.y_min_mm,
-        e.y_max_mm,
-        e.z_min_box_mm,
-        e.z_max_mm,
-        e.z_floor_mm,
-        e.step_max_mm,
-        e.speed_max_mm_s
-    );
-    let s = &cell.session.safety;
-    println!(
-        "safety monitor: depth <= {} mm below its own surface estimate, force <= {} N, sensor gap <= {} ms, robot gap <= {} ms, iteration gap <= {} ms, retract to z {} mm",
-        s.depth_limit_mm,
-        s.force_limit_n,
-        s.sensor_stale_ms,
-        s.robot_stale_ms,
-        s.iteration_gap_ms_max,
-        s.retract_z_mm
-    );
-}
-
-fn print_probe(p: &ProbeReport) {
-    let d = &p.netft_config;
-    println!("net f/t:");
-    println!(
-        "  configuration from {:?}: {} ({}), counts/force {}, counts/torque {}, RDT rate {} Hz, rcvbuf {} bytes",
-        d.source,
-        d.config_name.as_deref().unwrap_or("-"),
-        d.scaling.force_unit.name(),
-        d.scaling.counts_per_force,
-        d.scaling.counts_per_torque,
-        d.rdt_rate_hz,
-        p.rcvbuf_granted_bytes
-    );
-    println!(
-        "  {} samples in {:.2} s ({:.0} Hz); latest wrench {:?}, status {:?}",
-        p.samples, p.elapsed_s, p.sample_rate_hz, p.latest_wrench, p.latest_status
-    );
-    for n in &p.netft_notes {
-        println!("  note: {n}");
-    }
-    println!("robot:");
-    match &p.robot_status {
-        Some(s) => println!("  status {s:?}; allows motion: {}", s.allows_motion()),
-        None => println!("  no STATUS received"),
-    }
-    match p.robot_pose {
-        Some(pose) => println!("  tool pose {pose:?} (mm, deg)"),
-        None => println!("  no CART_STATE received"),
-    }
-    if let Some(l) = &p.fanuc_latched {
-        println!("  link latched: {l}");
-    }
-}
-
-#[derive(Debug, Serialize)]
-struct ProbeJson<'a> {
-    command: &'static str,
-    config: &'a Path,
-    armed: bool,
-    healthy: bool,
-    probe: Option<&'a ProbeReport>,
-    error: Option<String>,
-    exit_code: i32,
-}
-
-fn print_probe_json(
-    command: &'static str,
-    config: &Path,
-    probe: Option<&ProbeReport>,
-    error: Option<String>,
-    code: i32,
-) {
-    let j = ProbeJson {
-        command,
-        config,
-        armed: false,
-        healthy: probe.is_some_and(ProbeReport::healthy),
-        probe,
-        error,
-        exit_code: code,
-    };
-    if let Ok(text) = serde_json::to_string_pretty(&j) {
-        println!("{text}");
-    }
-}
-
-async fn run(
-    config: &Path,
-    plan: RunMode,
-    arm: bool,
-    threshold_kpa: Option<f64>,
-    out: Option<PathBuf>,
-    live: Option<SocketAddr>,
-    json: bool,
-) -> i32 {
-    let cell = match load_config(config) {
-        Ok(c) => c,
-        Err(c) => return c,
-    };
-    if let Err(c) = check_live(live) {
-        return c;
-    }
-    if plan == RunMode::Autonomous && threshold_kpa.is_none() {
-        eprintln!("palpate: --mode autonomous needs --threshold-kpa");
-        return exit::USAGE;
-    }
-    let out = out.unwrap_or_else(|| cell.recording.out_dir.clone());
-    let mut conn = match Connection::connect(&cell).await {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("palpate: {e}");
-            if json {
-                print_probe_json("run", config, None, Some(e.to_string()), exit::DEVICE);
-            }
-            return exit::DEVICE;
-        }
-    };
-    if !arm {
-        let (probe, code) = probe_and_close(conn).await;
-        if json {
-            print_probe_json("run", config, Some(&probe), None, code);
-        } else {
-            print_probe(&probe);
-            print_plan(&cell, plan, threshold_kpa);
-            println!("not armed: nothing was moved (pass --arm to run the plan)");
-        }
-        return code;
-    }
-    let (trials, code) = run_plan(
-        &mut conn,
-        &cell,
-        &cell,
-        plan,
-        threshold_kpa,
-        &out,
-        live,
-        json,
-    )
-    .await;
-    conn.close(&mut crate::host::trace::NullSink).await;
-    finish("run", json, None, None, "real", &trials, Some(&out), code)
-}
-
-/// Watches both devices for 3 s without moving anything, closes the connection, and gives the
-/// report with its exit code (device fault unless both answered and the robot allows motion).
-async fn probe_and_close(mut conn: Connection) -> (ProbeReport, i32) {
-    let probe = conn
-        .probe(&mut crate::host::trace::NullSink, Duration::from_secs(3))
-        .await;
-    conn.close(&mut crate::host::trace::NullSink).await;
-    let code = if probe.healthy() {
-        exit::OK
-    } else {
-        exit::DEVICE
-    };
-    (probe, code)
-}
-
-async fn check(config: &Path, json: bool) -> i32 {
-    let cell = match load_config(config) {
-        Ok(c) => c,
-        Err(c) => return c,
-    };
-    if !json {
-        println!("config {}: valid", config.display());
-    }
-    let conn = match Connection::connect(&cell).await {
-        Ok(c) => c,
-        Err(e) => {
-            if json {
-                print_probe_json("check", config, None, Some(e.to_string()), exit::DEVICE);
-            } else {
-                println!("connectivity: FAILED: {e}");
-                print_check_hints(&cell, &e.to_string());
-            }
-            return exit::DEVICE;
-        }
-    };
-    let (probe, code) = probe_and_close(conn).await;
-    if json {
-        print_probe_json("check", config, Some(&probe), None, code);
-    } else {
-        print_probe(&probe);
-        println!(
-            "connectivity: {}",
-            if code == exit::OK {
-                "ok"
-            } else {
-                "FAILED (see above)"
-            }
-        );
-    }
-    code
-}
-
-fn print_check_hints(cell: &CellConfig, error: &str) {
-    let robot: IpAddr = cell.fanuc.motion.ip();
-    println!("hints:");
-    println!(
-        "  robot motion {} / state {}: is PALP_SRV / PALP_STA running, tags S4/S3 STARTED? (docs/real-cell.md §3)",
-        cell.fanuc.motion, cell.fanuc.state
-    );
-    println!(
-        "  net f/t at {}: HTTP {} and TCP {} reachable? (`palpate mock` serves both on loopback)",
-        cell.netft.box_ip, cell.netft.http_port, cell.netft.tcp_port
-    );
-    if error.contains("refused") && robot.is_loopback() {
-        println!("  nothing listens on loopback: start `palpate mock` first");
+        Command::Netft { command } => netft::netft(command, json).await,
+        Command::Robot { command } => robot::robot(command, json).await,
+        Command::Completions { shell } => shell::completions(shell),
+        Command::Man { out } => shell::man(out.as_deref()),
     }
 }
