@@ -47,7 +47,11 @@ async fn gap_between_trials(rest_s: f64) -> Duration {
             .run_trial(&cell.session, Mode::Static, span, &mut NoProgress)
             .await
             .expect("trial");
-        assert!(result.outcome.is_some(), "the trial ended: {:?}", result.faults);
+        assert!(
+            result.outcome.is_some(),
+            "the trial ended: {:?}",
+            result.faults
+        );
     }
     conn.close(&mut palpate::host::trace::NullSink).await;
     emulators.shutdown().await;

@@ -48,6 +48,10 @@ async fn the_world_predicts_the_loopback_run() {
     for row in rows.iter().filter(|r| PREDICTED.contains(&r.metric)) {
         // With 5 against 5, p < 0.01 needs the two sets fully apart.
         let p = row.p_two_sided.unwrap_or(1.0);
-        assert!(p >= 0.01, "{}: the world and loopback differ: {row:?}", row.metric);
+        assert!(
+            p >= 0.01,
+            "{}: the world and loopback differ: {row:?}",
+            row.metric
+        );
     }
 }

@@ -78,6 +78,13 @@ impl Progress for Spinner {
             elapsed.as_secs_f64()
         ));
     }
+
+    fn resting(&mut self, left: Duration) {
+        self.message(format!(
+            "resting {:.0} s before the next trial (the phantom recovers; [protocol] rest_s)",
+            left.as_secs_f64().ceil()
+        ));
+    }
 }
 
 /// The JSON summary printed with `--json`.

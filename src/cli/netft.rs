@@ -6,7 +6,7 @@ use std::net::IpAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use adapters::netft::link::{LinkCounters, LinkEvent, Order, Sample};
+use adapters::netft::link::{Event as LinkEvent, LinkCounters, Order, Sample};
 use adapters::netft::wire::Status;
 use clap::{ArgGroup, Args, Subcommand};
 use serde::Serialize;

@@ -16,7 +16,7 @@ use adapters::fanuc::link::{Event as FanucEvent, Link as FanucLink, MoveError, P
 use adapters::fanuc::transport::{RobotIo, RobotRead, TransportError as FanucTransportError};
 use adapters::fanuc::wire::{Body, CommType, Decoder, Pose, Termination};
 use adapters::netft::config::DeviceConfig;
-use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig, LinkEvent};
+use adapters::netft::link::{Event as LinkEvent, Link as NetftLink, LinkConfig as NetftLinkConfig};
 use adapters::netft::transport::{
     DRAIN_BATCH_MAX, RdtSocket, SocketCounters, TransportConfig, TransportError, discover_config,
 };
@@ -194,12 +194,15 @@ impl SensorBench {
             netft.rcvbuf_bytes,
             DRAIN_BATCH_MAX,
         )?;
-        let link = NetftLink::new(NetftLinkConfig {
-            scaling: device.scaling,
-            rdt_rate_hz: device.rdt_rate_hz,
-            stale_after: Some(Duration::from_millis(netft.stale_after_ms)),
-            ..NetftLinkConfig::default()
-        });
+        let link = NetftLink::new(
+            NetftLinkConfig {
+                scaling: device.scaling,
+                rdt_rate_hz: device.rdt_rate_hz,
+                stale_after: Some(Duration::from_millis(netft.stale_after_ms)),
+                ..NetftLinkConfig::default()
+            },
+            Duration::ZERO,
+        );
         Ok(Self {
             epoch: Instant::now(),
             link,
@@ -549,7 +552,7 @@ impl RobotBench {
     /// `until` (time since the driver connected) or Ctrl-C, and feeds what arrived to the link.
     pub async fn wait(&mut self, until: Duration) -> RobotWake {
         self.flush().await;
-        let at = self.link.poll_timeout().min(until);
+        let at = self.link.poll_timeout().map_or(until, |t| t.min(until));
         let read = tokio::select! {
             biased;
             () = interrupt(&mut self.sigint) => Read::Interrupt,
@@ -580,7 +583,7 @@ impl RobotBench {
             }
         };
         let now = self.now();
-        if now >= self.link.poll_timeout() {
+        if self.link.poll_timeout().is_some_and(|t| now >= t) {
             self.link.handle_timeout(now);
         }
         self.flush().await;

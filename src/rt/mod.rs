@@ -2,7 +2,8 @@
 //! a serial line and the clock), MCAP [`recording`] and reading ([`mcapread`]), [`replay`] (the host
 //! plus a recording's inputs), the in-process emulators of `palpate demo` ([`embedded`]), opt-in
 //! real-time scheduling ([`realtime`]), the TOML cell configuration ([`cellconfig`]), the one-device
-//! drivers of the bench tools ([`bench`]) and device states in words ([`words`]).
+//! drivers of the bench tools ([`bench`]), device states in words ([`words`]) and the world's
+//! real-time [`twin`] (the demo's trial pair on loopback, for comparing the two).
 
 pub mod bench;
 pub mod cellconfig;

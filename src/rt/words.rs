@@ -8,7 +8,7 @@ use adapters::fanuc::wire::{
     Body, CommType, Frame, Pose, RejectReason, RobotMode, RobotStatus, TriState,
 };
 use adapters::netft::config::ConfigSource;
-use adapters::netft::link::{Fault as NetftFault, FaultKind, LinkEvent as NetftEvent};
+use adapters::netft::link::{Event as NetftEvent, Fault as NetftFault, FaultKind};
 use controller::Phase;
 
 use crate::host::safety::Violation;
