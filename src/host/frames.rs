@@ -11,6 +11,7 @@
 //!   the tissue's reaction on the indenter. Its component along the surface's outward normal is the
 //!   **compressive normal force**, positive when the probe presses into the tissue.
 
+use adapters::fanuc::wire::Pose;
 use nalgebra::{Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -189,6 +190,23 @@ impl OrientedMounting {
             torque_nm: array(self.r_m.cross(&f_sensor)),
         }
     }
+}
+
+/// A wire pose (single precision, as simple_message carries it) as a position in millimetres and a
+/// tool orientation, in double precision: the one conversion every reader of a robot pose uses.
+pub fn position_of(pose: &Pose) -> ([f64; 3], Wpr) {
+    (
+        [
+            f64::from(pose.x_mm),
+            f64::from(pose.y_mm),
+            f64::from(pose.z_mm),
+        ],
+        Wpr {
+            w_deg: f64::from(pose.w_deg),
+            p_deg: f64::from(pose.p_deg),
+            r_deg: f64::from(pose.r_deg),
+        },
+    )
 }
 
 #[cfg(test)]

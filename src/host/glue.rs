@@ -12,7 +12,7 @@ use adapters::fanuc::wire::{Pose, Termination};
 use adapters::netft::link::{Event as NetftEvent, Fault as NetftFault, Order};
 use serde::ser::{Serialize, SerializeStructVariant, Serializer};
 
-use crate::host::frames::{Wpr, Wrench};
+use crate::host::frames::{Wpr, Wrench, position_of};
 use crate::host::session::{RobotRequest, Session};
 
 /// Most link-seq ↔ controller-seq pairs remembered (moves are issued one or two at a time).
@@ -123,21 +123,6 @@ fn pose_of(target_mm: [f64; 3], wpr: Wpr) -> Pose {
         wpr.w_deg as f32,
         wpr.p_deg as f32,
         wpr.r_deg as f32,
-    )
-}
-
-fn position_of(pose: &Pose) -> ([f64; 3], Wpr) {
-    (
-        [
-            f64::from(pose.x_mm),
-            f64::from(pose.y_mm),
-            f64::from(pose.z_mm),
-        ],
-        Wpr {
-            w_deg: f64::from(pose.w_deg),
-            p_deg: f64::from(pose.p_deg),
-            r_deg: f64::from(pose.r_deg),
-        },
     )
 }
 

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 
-use crate::host::frames::{SensorMounting, Wpr, Wrench};
+use crate::host::frames::{SensorMounting, Wrench};
 use crate::host::geometry::CellGeometry;
 use crate::rt::cellconfig::CellConfig;
 use crate::sim::tissue::{ProbePose, TissueSource};
@@ -196,7 +196,7 @@ impl PhantomSource {
         mounting: SensorMounting,
         seed: u64,
     ) -> Result<Self, PhantomConfigError> {
-        let start = probe_pose(&pose.borrow());
+        let start = ProbePose::from(&*pose.borrow());
         let tissue = TissueSource::new(
             Phantom::new(preset.phantom_config())?,
             mounting,
@@ -215,27 +215,11 @@ impl PhantomSource {
     }
 }
 
-/// The robot's TCP (the indenter's lowest point) and tool orientation as the tissue sees them.
-fn probe_pose(pose: &Pose) -> ProbePose {
-    ProbePose {
-        tip_mm: [
-            f64::from(pose.x_mm),
-            f64::from(pose.y_mm),
-            f64::from(pose.z_mm),
-        ],
-        wpr: Wpr {
-            w_deg: f64::from(pose.w_deg),
-            p_deg: f64::from(pose.p_deg),
-            r_deg: f64::from(pose.r_deg),
-        },
-    }
-}
-
 impl ForceSource for PhantomSource {
     fn wrench_at(&mut self, t: Duration) -> [f64; 6] {
         let t_s = t.as_secs_f64().max(self.last_t_s);
         self.last_t_s = t_s;
-        let probe = probe_pose(&self.pose.borrow());
+        let probe = ProbePose::from(&*self.pose.borrow());
         self.tissue.set_probe(probe);
         let w = self.tissue.wrench_at(Duration::from_secs_f64(t_s));
         let load = Load {

@@ -6,7 +6,9 @@ use std::time::Duration;
 use mock_hw::netft::ForceSource;
 use mock_hw::phantom::{ContactWrench, Phantom, ProbePosition};
 
-use crate::host::frames::{OrientedMounting, SensorMounting, Wpr, Wrench};
+use adapters::fanuc::wire::Pose;
+
+use crate::host::frames::{OrientedMounting, SensorMounting, Wpr, Wrench, position_of};
 
 /// Where the probe is, as the world last saw it (the robot model's true tool pose).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,6 +17,14 @@ pub struct ProbePose {
     pub tip_mm: [f64; 3],
     /// Tool orientation.
     pub wpr: Wpr,
+}
+
+impl From<&Pose> for ProbePose {
+    /// The robot's TCP (the indenter's lowest point) and tool orientation.
+    fn from(pose: &Pose) -> Self {
+        let (tip_mm, wpr) = position_of(pose);
+        Self { tip_mm, wpr }
+    }
 }
 
 /// The phantom, placed in the user frame, plus the sensor's gauge offset and injected extra force.

@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use super::hash::{self, TraceHash};
 use super::netem::{self, LinkKind, Netem, NetemConfig, NetemConfigError};
 use super::tissue::{ProbePose, TissueSource};
-use crate::host::frames::{Wpr, Wrench};
+use crate::host::frames::Wrench;
 use crate::host::geometry::CellGeometry;
 use crate::host::session::{SessionConfig, SessionError, SessionOutcome};
 use crate::host::trace::{TraceItem, TraceSink};
@@ -676,21 +676,9 @@ impl World {
         // The probe follows (anything that moved the tool shows here). Only the robot side moves
         // the tool: when it was not touched since the probe last followed, the pose is the same.
         if robot_due || self.probe_stale {
-            let pose = self.robot.tool_position();
-            let tip_mm = [
-                f64::from(pose.x_mm),
-                f64::from(pose.y_mm),
-                f64::from(pose.z_mm),
-            ];
-            self.robot_min_z_mm = self.robot_min_z_mm.min(tip_mm[2]);
-            let wpr = Wpr {
-                w_deg: f64::from(pose.w_deg),
-                p_deg: f64::from(pose.p_deg),
-                r_deg: f64::from(pose.r_deg),
-            };
-            self.netft_box
-                .source_mut()
-                .set_probe(ProbePose { tip_mm, wpr });
+            let probe = ProbePose::from(&self.robot.tool_position());
+            self.robot_min_z_mm = self.robot_min_z_mm.min(probe.tip_mm[2]);
+            self.netft_box.source_mut().set_probe(probe);
         }
         // The robot side below may move the tool after the probe followed it.
         self.probe_stale = robot_due;
