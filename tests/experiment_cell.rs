@@ -5,7 +5,7 @@ mod cli_common;
 
 use std::process::Command;
 
-use cli_common::{BIN, spawn_mock, temp_dir};
+use cli_common::{BIN, mcap_messages, spawn_mock, temp_dir};
 
 const SITES: &str = r#"
 [experiment.sites_mm]
@@ -56,6 +56,34 @@ fn the_protocol_runs_against_palpate_mock_and_every_trial_replays() {
         assert_eq!(statics.len(), 1, "{name}: {location}");
         let k = statics[0].as_f64().expect("a stiffness");
         assert!(k > 1.0 && k < 1000.0, "{name}: {k} kPa");
+    }
+    // Every trial says what its links delivered, how it ended on the robot side and where its
+    // recording is; the recording holds exactly the force samples the session was delivered.
+    for location in locations {
+        for trial in location["static_trials"]
+            .as_array()
+            .into_iter()
+            .chain(location["autonomous_trials"].as_array())
+            .flatten()
+        {
+            let cell = &trial["cell"];
+            let samples = cell["samples"].as_u64().expect("cell.samples");
+            let datagrams = cell["datagrams"].as_u64().expect("cell.datagrams");
+            assert!(samples > 1000, "a trial of seconds at 1 kHz: {cell}");
+            assert!(
+                datagrams >= samples,
+                "one record per datagram, none delivered twice: {cell}"
+            );
+            assert_eq!(cell["last_move"], "retract", "{cell}");
+            assert_eq!(cell["retract_confirmed"], true, "{cell}");
+            assert!(cell["moves"].as_u64().expect("cell.moves") > 2, "{cell}");
+            let recording = out.join(cell["recording"].as_str().expect("cell.recording"));
+            let forces = mcap_messages(&recording)
+                .iter()
+                .filter(|(topic, _)| topic == "/netft/force")
+                .count() as u64;
+            assert_eq!(forces, samples, "{}", recording.display());
+        }
     }
     for name in [
         "nodule-12-static-0",

@@ -349,6 +349,7 @@ impl TrialRunner for Scripted {
                 depth_mm: vec![0.5, 0.75],
                 force_n: vec![0.1, 0.12],
             },
+            cell: None,
         })
     }
 

@@ -12,9 +12,12 @@ use std::sync::Mutex;
 
 use mock_hw::phantom::Preset;
 
+use std::time::Duration;
+
 use super::runner::{Collect, mode_of, result_of};
-use super::{ExperimentError, TrialResult, TrialRunner, TrialSpec};
-use crate::host::trace::Tee;
+use super::{CellTrialFacts, ExperimentError, TrialResult, TrialRunner, TrialSpec};
+use crate::host::session::RobotRequest;
+use crate::host::trace::{Tee, TraceItem, TraceSink};
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::recording::{Recorder, RecorderOptions};
 use crate::rt::runner::{Connection, NoProgress};
@@ -157,13 +160,17 @@ impl TrialRunner for CellTrialRunner {
             )
             .map_err(|e| fail(e.to_string()))?;
             let mut collect = Collect::default();
+            let mut moves = Moves::default();
             let result = conn
                 .run_trial(
                     &cell.session,
                     mode,
                     &mut Tee {
                         a: &mut recorder,
-                        b: &mut collect,
+                        b: &mut Tee {
+                            a: &mut collect,
+                            b: &mut moves,
+                        },
                     },
                     &mut NoProgress,
                 )
@@ -179,13 +186,15 @@ impl TrialRunner for CellTrialRunner {
                     recordings: self.trials_dir.clone(),
                 });
             }
-            Ok(result_of(
+            let mut trial = result_of(
                 spec,
                 result.outcome.as_ref(),
                 result.duration_s,
                 None,
                 collect,
-            ))
+            );
+            trial.cell = Some(facts_of(&result, &moves, &name));
+            Ok(trial)
         })
     }
 
@@ -199,5 +208,50 @@ impl TrialRunner for CellTrialRunner {
 
     fn config_json(&self) -> serde_json::Value {
         serde_json::to_value(&self.base).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+/// Counts the moves the session commanded and keeps the kind of the last one.
+#[derive(Debug, Default)]
+struct Moves {
+    moves: u32,
+    last: Option<controller::MoveKind>,
+}
+
+impl TraceSink for Moves {
+    fn record(&mut self, _t: Duration, item: TraceItem<'_>) {
+        if let TraceItem::Request(RobotRequest::Move { kind, .. }) = item {
+            self.moves = self.moves.saturating_add(1);
+            self.last = Some(*kind);
+        }
+    }
+}
+
+/// The facts of a trial the report keeps for a cell (`name` is the recording's file stem).
+fn facts_of(result: &crate::rt::runner::TrialResult, moves: &Moves, name: &str) -> CellTrialFacts {
+    let summary = result.outcome.as_ref().map(|o| &o.outcome.summary);
+    CellTrialFacts {
+        samples: result.samples,
+        datagrams: result.stats.datagrams,
+        max_datagram_gap_ms: result.stats.max_datagram_gap_ms,
+        datagram_gaps_over_10ms: result.stats.datagram_gaps_over_10ms,
+        moves: moves.moves,
+        last_move: moves.last.map(move_kind_name),
+        retract_confirmed: summary.is_some_and(|s| s.retract_confirmed),
+        safety_violation: result
+            .outcome
+            .as_ref()
+            .and_then(|o| o.safety_violation.as_ref())
+            .map(ToString::to_string),
+        faults: result.faults.clone(),
+        recording: format!("trials/{name}.mcap"),
+    }
+}
+
+/// A move kind's snake_case name, as it serialises (`to_start`, `retract`, …).
+fn move_kind_name(kind: controller::MoveKind) -> String {
+    match serde_json::to_value(kind) {
+        Ok(serde_json::Value::String(name)) => name,
+        _ => format!("{kind:?}").to_lowercase(),
     }
 }

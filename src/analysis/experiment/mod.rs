@@ -195,6 +195,35 @@ pub struct TrialResult {
     pub trace_hash: Option<String>,
     /// The per-iteration series (empty for static trials).
     pub series: Series,
+    /// What a trial on a cell saw on its links (absent for the world's trials).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cell: Option<CellTrialFacts>,
+}
+
+/// What one real-time trial on a cell saw: its link counters, how it ended on the robot side, and
+/// its recording. `report.json` carries it for the trials of `palpate experiment --config`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CellTrialFacts {
+    /// Force samples delivered to the session (each one is recorded on `/netft/force`).
+    pub samples: u64,
+    /// RDT datagrams read from the socket during the trial (duplicates and late ones included).
+    pub datagrams: u64,
+    /// Longest gap between two datagram arrivals, milliseconds.
+    pub max_datagram_gap_ms: f64,
+    /// Datagram gaps longer than 10 ms.
+    pub datagram_gaps_over_10ms: u64,
+    /// Moves the session commanded (the controller's and the safety monitor's).
+    pub moves: u32,
+    /// The kind of the last move (`retract`, `step`, …, snake_case); `None` without any move.
+    pub last_move: Option<String>,
+    /// Whether the robot confirmed the controller's retract.
+    pub retract_confirmed: bool,
+    /// The safety monitor's latched violation, if it fired.
+    pub safety_violation: Option<String>,
+    /// Faults and warnings seen (link latches, sensor warnings).
+    pub faults: Vec<String>,
+    /// The trial's recording, relative to the output directory (`trials/NAME.mcap`).
+    pub recording: String,
 }
 
 /// One location's trials and figures.

@@ -142,6 +142,7 @@ pub(super) fn result_of(
         duration_s,
         trace_hash,
         series: collected.series,
+        cell: None,
     }
 }
 
