@@ -19,6 +19,7 @@
 #   SOAK_NICE   niceness of the mock and the experiment (default 0; e.g. -10 on a loaded machine,
 #               which needs root or CAP_SYS_NICE; without it nice warns and runs them at 0)
 #   SOAK_TRIALS trials per mode, instead of the count chosen from DURATION_S
+#   PALPATE_RT_PRIORITY  inherited by the mock and the experiment (SCHED_FIFO, `--rt-priority`)
 #
 # OUT_DIR afterwards: faults.toml, cell.toml, mock.out / mock.err, experiment/ (report.json,
 # report.md, figures, trials/*.mcap), experiment.json / experiment.log, samples.csv (one row per

@@ -270,6 +270,9 @@ def check(args):
             f"{name}: {t['status']} ({t['end_reason']}), last move {cell.get('last_move')}"
         )
     figures["safe_aborts_with_retract"] = retracted_aborts
+    figures["safety_violations"] = sum(
+        1 for _, t in trials if (t.get("cell") or {}).get("safety_violation")
+    )
     if bad_endings:
         fail("endings", "not completed and no retract: " + "; ".join(bad_endings))
 
@@ -363,14 +366,13 @@ def check(args):
             )
     # The value after the first trial: the first sample once the second trial's recording exists.
     after_first = next((s for s in samples if s["trials_started"] >= 2), None)
-    last = next((s for s in reversed(samples) if s["experiment_fds"] is not None), None)
     for what, tolerance in (("fds", FD_TOLERANCE), ("threads", THREAD_TOLERANCE)):
         for proc in ("experiment", "mock"):
             key = f"{proc}_{what}"
-            if after_first is None or last is None or after_first[key] is None:
+            if after_first is None or after_first[key] is None:
                 fail(what, f"{proc}: no sample after the first trial")
                 continue
-            last_value = next((s[key] for s in reversed(samples) if s[key] is not None), None)
+            last_value = next(s[key] for s in reversed(samples) if s[key] is not None)
             figures[f"{key}_after_first_trial"] = after_first[key]
             figures[f"{key}_last"] = last_value
             figures[f"{key}_max"] = max(s[key] for s in samples if s[key] is not None)
@@ -412,6 +414,7 @@ def print_table(figures):
         ("trials (reported / run)", f"{figures.get('trials_reported')} / {figures.get('trials_expected')}"),
         ("endings", ", ".join(f"{k} {v}" for k, v in sorted(figures.get("endings", {}).items())) or "-"),
         ("safe aborts with a retract", figures.get("safe_aborts_with_retract")),
+        ("safety monitor violations", figures.get("safety_violations")),
         ("force samples delivered / recorded", f"{figures.get('samples_delivered')} / {figures.get('samples_recorded')}"),
         ("RDT datagrams read", figures.get("datagrams_read")),
         ("longest datagram gap (ms) / gaps > 10 ms", f"{fmt(figures.get('max_datagram_gap_ms'))} / {figures.get('datagram_gaps_over_10ms')}"),
