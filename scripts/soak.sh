@@ -7,9 +7,10 @@
 #   scripts/soak.sh DURATION_S [OUT_DIR]
 #
 #   DURATION_S  how long the protocol should run, seconds (the trial count is chosen to fit).
-#               Below 600 s the trials are shortened (2 s post-threshold window, 200 ms settle;
-#               a static + autonomous pair takes about 40 s); from 600 s on they are the paper's
-#               (30 s window, 1000 ms settle; a pair takes about 66 s).
+#               Below 600 s the trials are shortened (2 s post-threshold window, 200 ms settle,
+#               1 s rest between trials; a static + autonomous pair takes about 42 s); from 600 s
+#               on they are the paper's (30 s window, 1000 ms settle) with the cell's 30 s rest
+#               (a pair takes about 126 s).
 #   OUT_DIR     where everything goes (default: target/soak); what an earlier soak left there is
 #               replaced.
 #
@@ -63,14 +64,18 @@ for entry in faults.toml cell.toml mock.fifo mock.out mock.err experiment experi
 done
 
 # The trial shape and count.
+# A pair is a static and an autonomous trial, each followed by the rest between trials
+# (`[protocol] rest_s`: 30 s in docs/cell.example.toml; 1 s in the shortened version).
 if ((duration_s >= 600)); then
-    pair_s=66
+    pair_s=126
+    rest_s=30.0
     shorten=()
-    shape="the paper's trials (30 s window, 1000 ms settle)"
+    shape="the paper's trials (30 s window, 1000 ms settle, 30 s rest)"
 else
-    pair_s=40
+    pair_s=42
+    rest_s=1.0
     shorten=(--window-s 2 --settle-ms 200)
-    shape="shortened trials (2 s window, 200 ms settle)"
+    shape="shortened trials (2 s window, 200 ms settle, 1 s rest)"
 fi
 trials=${SOAK_TRIALS:-$(((duration_s + pair_s / 2) / pair_s))}
 ((trials >= 1)) || trials=1
@@ -157,9 +162,9 @@ port() { printf '%s' "${endpoint[$1]##*:}"; }
 # The cell config: docs/cell.example.toml pointed at the mock's ports, recording raw bytes.
 python3 - "$root/docs/cell.example.toml" "$out/cell.toml" "$out" \
     "${endpoint[fanuc-motion]}" "${endpoint[fanuc-state]}" \
-    "$(port netft-rdt)" "$(port netft-tcp)" "$(port netft-http)" <<'EOF'
+    "$(port netft-rdt)" "$(port netft-tcp)" "$(port netft-http)" "$rest_s" <<'EOF'
 import re, sys
-src, dst, out, motion, state, rdt, tcp, http = sys.argv[1:]
+src, dst, out, motion, state, rdt, tcp, http, rest = sys.argv[1:]
 text = open(src).read()
 def sub(pattern, value):
     global text
@@ -173,6 +178,7 @@ sub(r'^(tcp_port = )\d+', tcp)
 sub(r'^(http_port = )\d+', http)
 sub(r'^(out_dir = )"[^"]*"', f'"{out}/recordings"')
 sub(r'^(raw_bytes = )\w+', "true")
+sub(r'^(rest_s = )[0-9.]+', rest)
 open(dst, "w").write(text)
 EOF
 

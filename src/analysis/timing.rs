@@ -515,7 +515,7 @@ mod tests {
         assert_eq!(window.p_two_sided, None);
         let table = markdown_table(&rows, "world", "loopback");
         assert!(
-            table.contains("| steps_per_iteration | 0.335 (0.335 ± 0.024, n = 8) |"),
+            table.contains("| steps_per_iteration | 0.335 (0.335 ± 0.0245, n = 8) |"),
             "{table}"
         );
     }

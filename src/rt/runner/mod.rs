@@ -486,6 +486,9 @@ impl Connection {
             iteration_at: Vec::new(),
         };
         self.stats = LoopStats::default();
+        // Datagram gaps are the trial's own: the first one is measured from the trial's first
+        // datagram, not from the last one before the trial began.
+        self.last_arrival = None;
         let started = Instant::now();
         let mut interrupted = false;
         let mut gave_up: Option<&'static str> = None;
