@@ -1,6 +1,7 @@
 //! The PC side of a cell, pure: one [`Host`] owns both link state machines and, during a trial, the
-//! [`Session`] and the [`FanucBridge`]. It is the only code that drives them. The virtual-time world,
-//! the real-time runner and the replay are each this core plus their own IO:
+//! [`Session`] and the [`FanucBridge`]. It is the only code that drives a trial (the bench tools of
+//! `palpate netft` and `palpate robot` drive one link each, without a session). The virtual-time
+//! world, the real-time runner and the replay are each this core plus their own IO:
 //!
 //! - the world ([`crate::sim::world`]) feeds it the bytes its device models and network emulators
 //!   deliver, and jumps its clock to [`Host::poll_timeout`];
