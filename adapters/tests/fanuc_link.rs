@@ -3,6 +3,7 @@
 
 use std::time::Duration;
 
+use adapters::fanuc::envelope::EnvelopeError;
 use adapters::fanuc::link::{Event, Fault, Link, LinkConfig, MoveError, Port};
 use adapters::fanuc::wire::{
     Body, CartMoveReply, CartState, CommType, Decoder, Frame, Heartbeat, JointPosition, MotionDone,
@@ -207,6 +208,72 @@ fn move_gates_status_pose_and_sequence() {
         link.send_move(ms(22), target(-3.0), 5.0, Termination::Fine),
         Err(MoveError::Busy { in_flight: 2 })
     ));
+}
+
+/// The adapter enforces its own envelope, whatever the layers above asked for: a move below the
+/// depth floor, outside the box, too long a step, too fast or not finite is refused before a byte
+/// is written, and the link latches, so that nothing moves until a deliberate re-arm.
+#[test]
+fn moves_outside_the_envelope_are_refused_latched_and_never_sent() {
+    let floor = LinkConfig::default().envelope.z_floor_mm;
+    let mut below_floor = home();
+    below_floor.z_mm = floor as f32 - 0.1;
+    let mut outside_x = home();
+    outside_x.x_mm = 500.5;
+    let mut nan = home();
+    nan.y_mm = f32::NAN;
+    let cases: [(&str, Pose, f32); 5] = [
+        ("below the floor", below_floor, 5.0),
+        ("outside the box", outside_x, 5.0),
+        ("a 2.5 mm step", target(-2.5), 5.0),
+        ("30 mm/s", target(-1.0), 30.0),
+        ("a NaN target", nan, 5.0),
+    ];
+    for (what, pose, speed_mm_s) in cases {
+        let mut link = armed();
+        let _ = sent(&mut link);
+        let err = match link.send_move(ms(20), pose, speed_mm_s, Termination::Fine) {
+            Err(MoveError::Envelope(err)) => err,
+            other => panic!("{what}: expected an envelope refusal, got {other:?}"),
+        };
+        let expected = match what {
+            "below the floor" => matches!(err, EnvelopeError::BelowFloor { .. }),
+            "outside the box" => {
+                matches!(err, EnvelopeError::OutsideBox { axis, .. } if axis == "x")
+            }
+            "a 2.5 mm step" => matches!(err, EnvelopeError::StepTooLong { .. }),
+            "30 mm/s" => matches!(err, EnvelopeError::Speed { .. }),
+            _ => matches!(err, EnvelopeError::NonFinite { .. }),
+        };
+        assert!(expected, "{what}: refused for the wrong rule: {err:?}");
+        assert_eq!(
+            link.latched(),
+            Some(&Fault::Envelope(err)),
+            "{what}: latched"
+        );
+        assert!(
+            !sent(&mut link)
+                .iter()
+                .any(|f| matches!(f.body, Body::CartMove(_))),
+            "{what}: a CART_MOVE was written"
+        );
+        // Latched: even a move inside the envelope is refused now.
+        assert!(
+            link.send_move(ms(21), target(-1.0), 5.0, Termination::Fine)
+                .is_err(),
+            "{what}: a latched link refused nothing"
+        );
+    }
+    // The limits themselves are allowed: a step of exactly `step_max_mm` at exactly the top speed.
+    let mut link = armed();
+    let max = LinkConfig::default().envelope;
+    link.send_move(
+        ms(20),
+        target(-(max.step_max_mm as f32)),
+        max.speed_max_mm_s as f32,
+        Termination::Fine,
+    )
+    .expect("a step of exactly the maximum at exactly the top speed is inside the envelope");
 }
 
 #[test]
