@@ -12,6 +12,7 @@ use serde::Serialize;
 
 use super::experiment::{mean, sample_variance};
 use super::stats::ranksum::rank_sum_exact;
+use super::stats::{median, percentile};
 use crate::host::session::{RobotRequest, SessionEvent, SessionOutcome};
 use crate::host::trace::{TraceItem, TraceSink};
 
@@ -89,32 +90,6 @@ impl TraceSink for TimingProbe {
             _ => {}
         }
     }
-}
-
-/// Median of finite values; `None` when there are none.
-fn median(values: &[f64]) -> Option<f64> {
-    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let mid = v.len() / 2;
-    Some(if v.len().is_multiple_of(2) {
-        f64::midpoint(v[mid - 1], v[mid])
-    } else {
-        v[mid]
-    })
-}
-
-/// Nearest-rank percentile (0..=100) of finite values.
-fn percentile(values: &[f64], p: f64) -> Option<f64> {
-    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
-    v.get(rank.clamp(1, v.len()) - 1).copied()
 }
 
 fn gaps_ms(times: &[Duration]) -> Vec<f64> {
@@ -479,15 +454,6 @@ mod tests {
             state_interval_p50_ms: None,
             sample_gap_p99_ms: None,
         }
-    }
-
-    #[test]
-    fn median_and_percentile_of_small_sets() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
-        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
-        assert_eq!(median(&[f64::NAN]), None);
-        assert_eq!(percentile(&[1.0, 2.0, 3.0, 4.0], 99.0), Some(4.0));
-        assert_eq!(percentile(&[1.0, 2.0, 3.0, 4.0], 50.0), Some(2.0));
     }
 
     #[test]

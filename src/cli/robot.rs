@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use super::common::load_config;
 use super::exit;
+use crate::analysis::stats::percentile;
 use crate::host::safety::{SafetyMonitor, Verdict};
 use crate::rt::bench::{Heartbeats, RobotBench, RobotWake};
 use crate::rt::cellconfig::CellConfig;
@@ -408,15 +409,6 @@ struct PingJson {
     latched: Option<String>,
     interrupted: bool,
     exit_code: i32,
-}
-
-/// The `p`-th percentile (0..=100) of sorted values, nearest rank.
-fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
-    if sorted.is_empty() {
-        return None;
-    }
-    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
-    sorted.get(rank.clamp(1, sorted.len()) - 1).copied()
 }
 
 async fn ping(args: &RobotArgs, count: u32, interval_ms: u64, json: bool) -> i32 {
@@ -961,15 +953,6 @@ async fn jog(args: &RobotArgs, delta_mm: [f64; 3], speed_mm_s: f64, arm: bool, j
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn percentiles_are_nearest_rank() {
-        let v: Vec<f64> = (1..=100).map(f64::from).collect();
-        assert_eq!(percentile(&v, 50.0), Some(50.0));
-        assert_eq!(percentile(&v, 99.0), Some(99.0));
-        assert_eq!(percentile(&[3.0], 99.0), Some(3.0));
-        assert_eq!(percentile(&[], 50.0), None);
-    }
 
     #[test]
     fn a_jog_over_the_step_limit_is_refused_naming_the_key() {

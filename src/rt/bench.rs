@@ -46,7 +46,8 @@ pub enum BenchError {
     Netft(#[from] TransportError),
 }
 
-async fn interrupt(sig: &mut Option<Signal>) {
+/// Resolves on Ctrl-C (never, when the handler could not be installed).
+pub(crate) async fn interrupt(sig: &mut Option<Signal>) {
     match sig.as_mut() {
         Some(s) => {
             if s.recv().await.is_none() {
@@ -66,6 +67,16 @@ pub fn transport_config(netft: &NetftSection) -> TransportConfig {
     transport.rcvbuf_bytes = netft.rcvbuf_bytes;
     transport.config_timeout = Duration::from_millis(netft.config_timeout_ms);
     transport
+}
+
+/// The Net F/T link's configuration for the box's discovered `device` configuration.
+pub(crate) fn netft_link_config(device: &DeviceConfig, netft: &NetftSection) -> NetftLinkConfig {
+    NetftLinkConfig {
+        scaling: device.scaling,
+        rdt_rate_hz: device.rdt_rate_hz,
+        stale_after: Some(Duration::from_millis(netft.stale_after_ms)),
+        ..NetftLinkConfig::default()
+    }
 }
 
 /// What the box's web pages say about it beyond the active configuration (`netftapi2.xml` and the
@@ -194,15 +205,7 @@ impl SensorBench {
             netft.rcvbuf_bytes,
             DRAIN_BATCH_MAX,
         )?;
-        let link = NetftLink::new(
-            NetftLinkConfig {
-                scaling: device.scaling,
-                rdt_rate_hz: device.rdt_rate_hz,
-                stale_after: Some(Duration::from_millis(netft.stale_after_ms)),
-                ..NetftLinkConfig::default()
-            },
-            Duration::ZERO,
-        );
+        let link = NetftLink::new(netft_link_config(&device, netft), Duration::ZERO);
         Ok(Self {
             epoch: Instant::now(),
             link,
@@ -417,7 +420,8 @@ impl std::fmt::Debug for RobotBench {
     }
 }
 
-async fn connect_robot(fanuc: &FanucSection) -> Result<RobotIo, BenchError> {
+/// Connects to the robot over TCP (motion and state ports) or opens its serial line.
+pub(crate) async fn connect_robot(fanuc: &FanucSection) -> Result<RobotIo, BenchError> {
     let timeout = Duration::from_millis(fanuc.connect_timeout_ms);
     if fanuc.serial.is_empty() {
         RobotIo::connect_tcp(fanuc.motion, fanuc.state, timeout).await

@@ -19,11 +19,11 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use adapters::fanuc::link::{Link as FanucLink, Port};
-use adapters::fanuc::transport::{RobotIo, RobotRead, TransportError as FanucTransportError};
+use adapters::fanuc::transport::{RobotIo, RobotRead};
 use adapters::fanuc::wire::{CartState, RobotStatus};
 use adapters::netft::config::DeviceConfig;
-use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
-use adapters::netft::transport::{DRAIN_BATCH_MAX, RdtSocket, TransportConfig, discover_config};
+use adapters::netft::link::Link as NetftLink;
+use adapters::netft::transport::{DRAIN_BATCH_MAX, RdtSocket, discover_config};
 use controller::{Event, Mode, Phase};
 use serde::Serialize;
 use tokio::time::Instant;
@@ -33,6 +33,7 @@ use crate::host::session::{
 };
 use crate::host::trace::{TraceItem, TraceSink};
 use crate::host::{Host, HostOptions};
+use crate::rt::bench::{BenchError, connect_robot, interrupt, netft_link_config, transport_config};
 use crate::rt::cellconfig::CellConfig;
 
 pub use stats::LoopStats;
@@ -65,6 +66,23 @@ pub enum RunnerError {
     /// The session refused its configuration.
     #[error("session: {0}")]
     Session(#[from] SessionError),
+}
+
+impl From<BenchError> for RunnerError {
+    fn from(e: BenchError) -> Self {
+        match e {
+            BenchError::Connect {
+                endpoint,
+                addr,
+                source,
+            } => Self::Connect {
+                endpoint,
+                addr,
+                source,
+            },
+            BenchError::Netft(e) => Self::Netft(e),
+        }
+    }
 }
 
 impl RunnerError {
@@ -190,17 +208,6 @@ impl Progress for NoProgress {
     fn phase(&mut self, _mode: Mode, _phase: Phase, _elapsed: Duration) {}
 }
 
-async fn interrupt(sig: &mut Option<tokio::signal::unix::Signal>) {
-    match sig.as_mut() {
-        Some(s) => {
-            if s.recv().await.is_none() {
-                std::future::pending::<()>().await;
-            }
-        }
-        None => std::future::pending().await,
-    }
-}
-
 pub(crate) fn mode_name(mode: Mode) -> &'static str {
     match mode {
         Mode::Static => "static",
@@ -212,50 +219,15 @@ impl Connection {
     /// Connects to the robot (TCP or serial) and the Net F/T box (configuration discovery over HTTP
     /// or TCP READCALINFO, then the RDT socket) and starts the RDT stream. Nothing moves.
     pub async fn connect(cell: &CellConfig) -> Result<Self, RunnerError> {
-        let timeout = Duration::from_millis(cell.fanuc.connect_timeout_ms);
-        let robot = if cell.fanuc.serial.is_empty() {
-            RobotIo::connect_tcp(cell.fanuc.motion, cell.fanuc.state, timeout).await
-        } else {
-            RobotIo::open_serial(&cell.fanuc.serial, cell.fanuc.baud_rate)
-        }
-        .map_err(|e| match e {
-            FanucTransportError::Connect {
-                endpoint,
-                addr,
-                source,
-            } => RunnerError::Connect {
-                endpoint,
-                addr,
-                source,
-            },
-            other => RunnerError::Connect {
-                endpoint: "fanuc",
-                addr: cell.fanuc.motion.to_string(),
-                source: io::Error::other(other.to_string()),
-            },
-        })?;
-        let mut transport = TransportConfig::new(cell.netft.box_ip);
-        transport.rdt_port = cell.netft.rdt_port;
-        transport.tcp_port = cell.netft.tcp_port;
-        transport.http_port = cell.netft.http_port;
-        transport.rcvbuf_bytes = cell.netft.rcvbuf_bytes;
-        transport.config_timeout = Duration::from_millis(cell.netft.config_timeout_ms);
-        let device = discover_config(&transport).await?;
+        let robot = connect_robot(&cell.fanuc).await?;
+        let device = discover_config(&transport_config(&cell.netft)).await?;
         let rdt = RdtSocket::open(
             SocketAddr::new(cell.netft.box_ip, cell.netft.rdt_port),
             cell.netft.rcvbuf_bytes,
             DRAIN_BATCH_MAX,
         )?;
         let epoch = Instant::now();
-        let netft = NetftLink::new(
-            NetftLinkConfig {
-                scaling: device.scaling,
-                rdt_rate_hz: device.rdt_rate_hz,
-                stale_after: Some(Duration::from_millis(cell.netft.stale_after_ms)),
-                ..NetftLinkConfig::default()
-            },
-            Duration::ZERO,
-        );
+        let netft = NetftLink::new(netft_link_config(&device, &cell.netft), Duration::ZERO);
         let fanuc = FanucLink::new(cell.fanuc.link_config(&cell.geometry), Duration::ZERO);
         let sigint = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok();
         // The runner always traces raw bytes; the recorder keeps them when `recording.raw_bytes`

@@ -30,16 +30,7 @@ pub struct LoopStats {
     pub datagram_gaps_over_10ms: u64,
 }
 
-/// The `p`-th percentile (0..=100, nearest rank) of `values`; `None` when empty.
-pub fn percentile(values: &[f64], p: f64) -> Option<f64> {
-    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
-    v.get(rank.clamp(1, v.len()) - 1).copied()
-}
+pub use crate::analysis::stats::percentile;
 
 impl LoopStats {
     pub(crate) fn push_latency(&mut self, d: Duration) {
