@@ -307,6 +307,44 @@ mod tests {
         assert!(s.torque_nm.iter().all(|t| t.abs() < 1e-12), "{s:?}");
     }
 
+    #[test]
+    fn a_sensor_turned_a_quarter_about_the_tool_axis_reads_its_x_along_the_tool_y() {
+        // The sensor frame turned +90° about the tool's z (R = 90): sensor x is tool y and sensor y
+        // is tool −x. With the tool pointing down (W = 180°, tool y = user −y), a force the sensor
+        // reads along its +x acts along the user's −y, and one along its +y along the user's −x.
+        let mounting = SensorMounting {
+            sensor_in_tool: Wpr {
+                w_deg: 0.0,
+                p_deg: 0.0,
+                r_deg: 90.0,
+            },
+            ..SensorMounting::default()
+        };
+        let frame = mounting.oriented(DOWN);
+        assert_eq!(frame.mounting(), mounting);
+        let user = |force_n: [f64; 3]| {
+            frame
+                .to_surface(Wrench {
+                    force_n,
+                    torque_nm: [0.0; 3],
+                })
+                .force_n
+        };
+        let close = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
+        assert!(
+            close(user([1.0, 0.0, 0.0]), [0.0, -1.0, 0.0]),
+            "{:?}",
+            user([1.0, 0.0, 0.0])
+        );
+        assert!(
+            close(user([0.0, 1.0, 0.0]), [-1.0, 0.0, 0.0]),
+            "{:?}",
+            user([0.0, 1.0, 0.0])
+        );
+        // The sensor's own axis still points along the tool's, down: compression reads as −z_sensor.
+        assert!(close(user([0.0, 0.0, -2.0]), [0.0, 0.0, 2.0]));
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(1000))]
         #[test]

@@ -964,6 +964,12 @@ mod tests {
         for k in 0..=robot_ms / 10 {
             m.observe_force(t(k * 10), 0.0);
         }
+        m.observe_force(t(robot_ms), 0.0);
+        assert_eq!(
+            m.tick(t(robot_ms)),
+            None,
+            "a robot gap of exactly the limit"
+        );
         m.observe_force(t(robot_ms + 1), 0.0);
         assert!(matches!(
             m.tick(t(robot_ms + 1)),
