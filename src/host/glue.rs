@@ -113,7 +113,7 @@ pub struct FanucBridge {
     rearming: bool,
 }
 
-fn pose_of(target_mm: [f64; 3], wpr: Wpr) -> Pose {
+pub(crate) fn pose_of(target_mm: [f64; 3], wpr: Wpr) -> Pose {
     // The wire carries f32: 0.25 mm steps survive exactly near the workspace's few-hundred-mm values
     // to within 3e-5 mm.
     Pose::new(

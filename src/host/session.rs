@@ -786,6 +786,8 @@ mod tests {
         robot: RobotBehaviour,
         /// From this time on the sensor sends nothing.
         sensor_silent_from: Option<Duration>,
+        /// Call `on_timeout` every millisecond, not only at the deadline (a driver may wake early).
+        wake_every_ms: bool,
         requests: Vec<(Duration, RobotRequest)>,
         events: Vec<SessionEvent>,
         iterations: usize,
@@ -810,6 +812,7 @@ mod tests {
                 bias,
                 robot: RobotBehaviour::default(),
                 sensor_silent_from: None,
+                wake_every_ms: false,
                 requests: Vec::new(),
                 events: Vec::new(),
                 iterations: 0,
@@ -946,7 +949,8 @@ mod tests {
                     self.session.on_force(self.now, self.now, w);
                     self.drain();
                 }
-                if self.session.poll_timeout().is_some_and(|t| t <= self.now) {
+                if self.wake_every_ms || self.session.poll_timeout().is_some_and(|t| t <= self.now)
+                {
                     self.session.on_timeout(self.now);
                     self.drain();
                 }
@@ -1169,9 +1173,16 @@ mod tests {
         // The outcome reports a confirmed retract only when the robot completed it.
         let limits = controller::Limits::default();
         let give_up_ms = limits.robot_reply_timeout_ms + limits.move_timeout_ms;
-        for answer in [Answer::Complete, Answer::Refuse, Answer::Ignore] {
+        let cases = [
+            (Answer::Complete, false),
+            (Answer::Refuse, false),
+            (Answer::Ignore, false),
+            (Answer::Ignore, true),
+        ];
+        for (answer, wake_every_ms) in cases {
             let mut bench = tight_bench();
             bench.robot.safety_retract = answer;
+            bench.wake_every_ms = wake_every_ms;
             bench.robot.timed = true;
             bench.robot.accept = true;
             bench.run(60.0);
@@ -1196,7 +1207,8 @@ mod tests {
                 Answer::Refuse => assert!(after_ms <= 1.0, "{after_ms} ms"),
                 Answer::Ignore => assert!(
                     (after_ms - give_up_ms).abs() <= 1.0,
-                    "given up {after_ms} ms after the latch, expected {give_up_ms} ms"
+                    "waking every ms: {wake_every_ms}: given up {after_ms} ms after the latch, \
+                     expected {give_up_ms} ms"
                 ),
             }
             assert_eq!(

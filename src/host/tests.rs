@@ -426,3 +426,182 @@ fn without_a_trial_the_notes_are_bounded_and_a_silent_sensor_is_restarted() {
     assert!(restarted, "no restart by {t:?}");
     assert!(host.netft().counters().stale_events > 0);
 }
+
+/// A host whose Fanuc link talks to the robot emulator on an ideal network, and whose sensor
+/// link gets one zero-force datagram a millisecond: the probe never feels contact.
+struct RobotBench {
+    now: Duration,
+    /// A session configuration for this cell's geometry.
+    session: SessionConfig,
+    host: Host,
+    robot: mock_hw::robot::RobotModel,
+    sink: Recorder,
+    decoder: adapters::fanuc::wire::Decoder,
+    rdt_sequence: u32,
+    /// STOP_TRAJECTORY and RESET frames the host sent, with the time they left.
+    stops_sent: Vec<Duration>,
+    resets_sent: Vec<Duration>,
+}
+
+impl RobotBench {
+    fn new() -> Self {
+        use mock_hw::robot::{FaultKnobs, RobotConfig, RobotModel};
+        let now = Duration::ZERO;
+        let geometry = crate::host::geometry::CellGeometry::default();
+        let wpr = SessionConfig::default().tool_wpr;
+        let mut robot = RobotModel::new(
+            RobotConfig {
+                envelope: geometry.envelope(),
+                home: glue::pose_of(geometry.start_mm(), wpr),
+                ..RobotConfig::default()
+            },
+            FaultKnobs::default(),
+            now,
+        );
+        robot.connect(now, Port::Motion);
+        robot.connect(now, Port::State);
+        let host = Host::new(
+            now,
+            FanucLink::new(
+                FanucLinkConfig {
+                    envelope: geometry.envelope(),
+                    ..FanucLinkConfig::default()
+                },
+                now,
+            ),
+            NetftLink::new(NetftLinkConfig::default(), now),
+            HostOptions::default(),
+        );
+        let mut session = SessionConfig::default();
+        geometry.apply_to_session(&mut session);
+        let mut bench = Self {
+            now,
+            session,
+            host,
+            robot,
+            sink: Recorder::default(),
+            decoder: adapters::fanuc::wire::Decoder::new(),
+            rdt_sequence: 0,
+            stops_sent: Vec::new(),
+            resets_sent: Vec::new(),
+        };
+        while bench
+            .host
+            .poll_sensor_transmit(now, &mut bench.sink)
+            .is_some()
+        {}
+        bench
+    }
+
+    /// One millisecond: robot bytes and a datagram in, one service, the host's bytes out. After
+    /// every service no link event is left behind: the runner sleeps until the next deadline, so
+    /// an event left over would wait for it.
+    fn step(&mut self) {
+        use mock_hw::robot::Output as RobotOutput;
+        self.now += Duration::from_millis(1);
+        let now = self.now;
+        self.robot.advance(now);
+        while let Some(out) = self.robot.poll_transmit() {
+            match out {
+                RobotOutput::Send { port, bytes } => {
+                    self.host
+                        .handle_robot_bytes(now, port, &bytes, &mut self.sink)
+                }
+                RobotOutput::Close { port } => {
+                    self.host.handle_robot_closed(now, port, &mut self.sink)
+                }
+            }
+        }
+        self.rdt_sequence += 1;
+        self.host
+            .handle_sensor_datagram(now, &datagram(self.rdt_sequence, 0), &mut self.sink);
+        self.service();
+    }
+
+    /// Services the host at the current time and carries what it sends to the robot.
+    fn service(&mut self) {
+        use adapters::fanuc::wire::Body;
+        let now = self.now;
+        self.host.service(now, &mut self.sink);
+        assert!(
+            !self.host.fanuc().has_events(),
+            "a link event left behind by the service at {now:?}: {:?}",
+            self.host.fanuc()
+        );
+        while let Some(bytes) = self.host.poll_robot_transmit(now, &mut self.sink) {
+            self.decoder.feed(&bytes);
+            while let Some(Ok(frame)) = self.decoder.poll() {
+                match frame.body {
+                    Body::JointTrajPt(_) => self.stops_sent.push(now),
+                    Body::Reset(_) => self.resets_sent.push(now),
+                    _ => {}
+                }
+            }
+            self.robot.handle_bytes(now, Port::Motion, &bytes);
+        }
+        while self
+            .host
+            .poll_sensor_transmit(now, &mut self.sink)
+            .is_some()
+        {}
+    }
+}
+
+#[test]
+fn an_interrupt_mid_move_is_carried_to_the_robot_by_the_next_service() {
+    // The interrupt ends the controller, which stops the move in flight and retracts; the stop
+    // latches the link, which must be re-armed (a RESET) before the retract can go. All of it leaves
+    // in the service after the interrupt, and the trial then ends with the retract confirmed.
+    let mut bench = RobotBench::new();
+    bench
+        .host
+        .start_trial(
+            bench.now,
+            bench.session.clone(),
+            Mode::Static,
+            &mut bench.sink,
+        )
+        .expect("a valid trial");
+    let approaching = |b: &RobotBench| {
+        b.sink.requests.iter().any(|r| {
+            matches!(
+                r,
+                RobotRequest::Move {
+                    kind: MoveKind::Approach,
+                    ..
+                }
+            )
+        })
+    };
+    while !approaching(&bench) && bench.now < ms(5000) {
+        bench.step();
+    }
+    assert!(approaching(&bench), "no approach by {:?}", bench.now);
+    bench.step();
+    let (stops, resets) = (bench.stops_sent.len(), bench.resets_sent.len());
+    let interrupted_at = bench.now;
+    bench.host.interrupt(interrupted_at, &mut bench.sink);
+    bench.service();
+    assert_eq!(
+        bench.stops_sent[stops..],
+        [interrupted_at],
+        "the stop left at once"
+    );
+    assert_eq!(
+        bench.resets_sent[resets..],
+        [interrupted_at],
+        "the re-arm left at once"
+    );
+    while bench.host.outcome().is_none() && bench.now < ms(60_000) {
+        bench.step();
+    }
+    let outcome = bench.host.outcome().expect("finished");
+    assert_eq!(
+        outcome.outcome.reason,
+        EndReason::RobotFault {
+            reason: INTERRUPT_REASON.into()
+        }
+    );
+    assert!(outcome.outcome.summary.retract_confirmed);
+    assert!(bench.sink.requests.last().is_some_and(is_retract));
+}
