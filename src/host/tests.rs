@@ -447,7 +447,7 @@ impl RobotBench {
     fn new() -> Self {
         use mock_hw::robot::{FaultKnobs, RobotConfig, RobotModel};
         let now = Duration::ZERO;
-        let geometry = crate::host::geometry::CellGeometry::default();
+        let geometry = geometry::CellGeometry::default();
         let wpr = SessionConfig::default().tool_wpr;
         let mut robot = RobotModel::new(
             RobotConfig {
