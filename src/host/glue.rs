@@ -186,13 +186,10 @@ impl FanucBridge {
             RobotRequest::Stop => {
                 // The link latches StopRequested; the next move re-arms it first. A second stop
                 // while the first is still being re-armed would race two RESETs: skip it, the link
-                // is already stopped.
+                // is already stopped. (A stop on a link latched for any reason does nothing: the
+                // latch sent its own stop.)
                 self.queued.clear();
-                if !link
-                    .latched()
-                    .is_some_and(|f| *f == FanucFault::StopRequested)
-                    && !self.rearming
-                {
+                if !self.rearming {
                     link.stop(now);
                 }
             }
@@ -259,10 +256,11 @@ impl FanucBridge {
         }
     }
 
+    /// Puts a request that could not go back at the front. It was just taken from the front or
+    /// the queue was empty, so the queue stays within its bound (`truncate` keeps it so anyway).
     fn queue_front(&mut self, request: RobotRequest) {
-        if self.queued.len() < QUEUED_MAX {
-            self.queued.push_front(request);
-        }
+        self.queued.push_front(request);
+        self.queued.truncate(QUEUED_MAX);
     }
 
     /// Forwards every pending link event and any new robot state to the session, then retries the
@@ -525,6 +523,18 @@ mod tests {
         cell.run(500);
         assert_eq!(cell.armed_notes, 1);
         assert!(cell.link.is_armed());
+        // Notes wait in the bridge until drained, and `has_notes` says whether one does.
+        assert!(!cell.bridge.has_notes(), "drained");
+        for _ in 0..100 {
+            cell.step();
+            if cell.bridge.has_notes() {
+                break;
+            }
+        }
+        assert!(cell.bridge.has_notes(), "robot states arrive as notes");
+        assert!(cell.bridge.poll_note().is_some());
+        while cell.bridge.poll_note().is_some() {}
+        assert!(!cell.bridge.has_notes());
     }
 
     #[test]
