@@ -3,19 +3,18 @@
 
 mod cli_common;
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
-use std::sync::mpsc;
 use std::time::Duration;
 
-use cli_common::{BIN, mcap_messages, spawn_mock, temp_dir};
+use cli_common::{BIN, Watch, interrupt_command, mcap_messages, spawn_mock, temp_dir};
 
 #[test]
 fn sigint_mid_palpation_retracts_and_leaves_a_complete_file() {
     let mock = spawn_mock();
     let dir = temp_dir("sigint");
     let config = mock.write_config(&dir, "");
-    let mut child = Command::new(BIN)
+    let mut command = Command::new(BIN);
+    command
         .args([
             "run",
             "--mode",
@@ -27,43 +26,16 @@ fn sigint_mid_palpation_retracts_and_leaves_a_complete_file() {
         ])
         .arg(&config)
         .env("RUST_LOG", "palpate=info")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn run");
-    let stderr = child.stderr.take().expect("stderr");
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines() {
-            let Ok(line) = line else { break };
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    // Wait for the autonomous loop (readiness from the log, never a sleep).
-    loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .expect("the runner reached the palpation loop");
-        if line.contains("Palpating") {
-            break;
-        }
-    }
-    let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .expect("kill -INT");
-    assert!(status.success());
-    let (done_tx, done_rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = done_tx.send(child.wait());
-    });
-    let exit = done_rx
-        .recv_timeout(Duration::from_secs(60))
-        .expect("the runner exited after SIGINT")
-        .expect("wait");
-    assert_eq!(exit.code(), Some(130));
+        .stdout(Stdio::null());
+    // Interrupted once the autonomous loop runs (readiness from the log, never a sleep).
+    let (code, _) = interrupt_command(
+        command,
+        Watch::Stderr,
+        "Palpating",
+        Duration::from_secs(60),
+        Duration::from_secs(60),
+    );
+    assert_eq!(code, 130);
     let messages = mcap_messages(&dir.join("out").join("autonomous.mcap"));
     let commands: Vec<&Vec<u8>> = messages
         .iter()

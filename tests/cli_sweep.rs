@@ -2,10 +2,12 @@
 //! and `palpate sweep` (its files, its shards and their merge, its determinism), through the
 //! binary. The protocols are shortened (one trial, a 3 s window) to keep the runs short.
 
+mod cli_common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const BIN: &str = env!("CARGO_BIN_EXE_palpate");
+use cli_common::{BIN, Watch, interrupt_command};
 
 fn out_dir(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("cli_sweep-{name}"));
@@ -482,9 +484,7 @@ fn a_grid_key_in_set_too_is_refused() {
 
 #[test]
 fn ctrl_c_stops_the_sweep_and_writes_the_points_that_finished() {
-    use std::io::{BufRead, BufReader};
     use std::process::Stdio;
-    use std::sync::mpsc;
     use std::time::Duration;
 
     let dir = out_dir("sigint");
@@ -494,47 +494,21 @@ fn ctrl_c_stops_the_sweep_and_writes_the_points_that_finished() {
         &["sweep", "--grid", &grid, "--threads", "1"],
         &[QUICK, &["--out", dir.to_str().unwrap()]].concat(),
     );
-    let mut child = Command::new(BIN)
+    let mut command = Command::new(BIN);
+    command
         .args(&args)
         .env("RUST_LOG", "palpate=info")
         .env_remove("PALPATE_SEED")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn sweep");
-    let stderr = child.stderr.take().expect("stderr");
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines() {
-            let Ok(line) = line else { break };
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    // Readiness from the log (a point finished), never a sleep.
-    loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(120))
-            .expect("a point finished");
-        if line.contains("sweep point finished") {
-            break;
-        }
-    }
-    let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .expect("kill -INT");
-    assert!(status.success());
-    let (done_tx, done_rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        let _ = done_tx.send(child.wait());
-    });
-    let exit = done_rx
-        .recv_timeout(Duration::from_secs(120))
-        .expect("the sweep exited after SIGINT")
-        .expect("wait");
-    assert_eq!(exit.code(), Some(130));
+        .stdout(Stdio::null());
+    // Interrupted once a point has finished (readiness from the log, never a sleep).
+    let (code, _) = interrupt_command(
+        command,
+        Watch::Stderr,
+        "sweep point finished",
+        Duration::from_secs(120),
+        Duration::from_secs(120),
+    );
+    assert_eq!(code, 130);
     let report: serde_json::Value = serde_json::from_str(&read(&dir.join("sweep.json"))).unwrap();
     assert_eq!(report["interrupted"], true);
     let done = report["points"].as_array().unwrap().len();

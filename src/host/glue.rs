@@ -575,7 +575,11 @@ mod tests {
         for seq in 1..=10 {
             cell.move_down(seq, 0.1 * f64::from(seq));
         }
-        assert_eq!(cell.bridge.queued.len(), QUEUED_MAX, "the bound holds at once");
+        assert_eq!(
+            cell.bridge.queued.len(),
+            QUEUED_MAX,
+            "the bound holds at once"
+        );
         let mut reached = Vec::new();
         for _ in 0..200 {
             cell.run(50);

@@ -162,16 +162,48 @@ pub(crate) fn palpate(args: &[&str]) -> (i32, String, String) {
 /// Starts the binary with `args`, waits (at most 60 s) until a line of its stdout contains
 /// `ready_when`, sends it SIGINT and returns its exit code and everything it printed on stdout.
 pub(crate) fn interrupt_when(args: &[&str], ready_when: &str) -> (i32, String) {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn palpate");
-    let stdout = child.stdout.take().expect("stdout");
+    let mut command = Command::new(BIN);
+    command.args(args).stderr(Stdio::inherit());
+    let (code, printed) = interrupt_command(
+        command,
+        Watch::Stdout,
+        ready_when,
+        Duration::from_secs(60),
+        Duration::from_secs(30),
+    );
+    (code, printed.join("\n"))
+}
+
+/// The output of a child process that carries its readiness line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Watch {
+    Stdout,
+    Stderr,
+}
+
+/// Spawns `command` with the `watch`ed output piped (the other one left as `command` set it),
+/// waits at most `ready_within` until a line of it contains `ready_when` (readiness, never a
+/// sleep), sends the child SIGINT, and waits at most `exit_within` for it to exit. Returns its exit
+/// code (-1 for a signal) and every line of the watched output.
+pub(crate) fn interrupt_command(
+    mut command: Command,
+    watch: Watch,
+    ready_when: &str,
+    ready_within: Duration,
+    exit_within: Duration,
+) -> (i32, Vec<String>) {
+    match watch {
+        Watch::Stdout => command.stdout(Stdio::piped()),
+        Watch::Stderr => command.stderr(Stdio::piped()),
+    };
+    let mut child = command.spawn().expect("spawn palpate");
+    let output: Box<dyn std::io::Read + Send> = match watch {
+        Watch::Stdout => Box::new(child.stdout.take().expect("stdout")),
+        Watch::Stderr => Box::new(child.stderr.take().expect("stderr")),
+    };
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines() {
+        for line in BufReader::new(output).lines() {
             let Ok(line) = line else { break };
             if tx.send(line).is_err() {
                 break;
@@ -180,9 +212,9 @@ pub(crate) fn interrupt_when(args: &[&str], ready_when: &str) -> (i32, String) {
     });
     let mut printed = Vec::new();
     loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(60))
-            .unwrap_or_else(|_| panic!("{args:?} printed {ready_when:?}: {printed:?}"));
+        let line = rx.recv_timeout(ready_within).unwrap_or_else(|_| {
+            panic!("{command:?} printed no line with {ready_when:?}: {printed:?}")
+        });
         let ready = line.contains(ready_when);
         printed.push(line);
         if ready {
@@ -199,14 +231,14 @@ pub(crate) fn interrupt_when(args: &[&str], ready_when: &str) -> (i32, String) {
         let _ = done_tx.send(child.wait());
     });
     let exit = done_rx
-        .recv_timeout(Duration::from_secs(30))
-        .expect("it exited after SIGINT")
+        .recv_timeout(exit_within)
+        .unwrap_or_else(|_| panic!("{command:?} did not exit within {exit_within:?} of SIGINT"))
         .expect("wait");
     // The reader thread ends with the pipe.
     while let Ok(line) = rx.recv_timeout(Duration::from_secs(5)) {
         printed.push(line);
     }
-    (exit.code().unwrap_or(-1), printed.join("\n"))
+    (exit.code().unwrap_or(-1), printed)
 }
 
 /// A fresh temporary directory for one test.
