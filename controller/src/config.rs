@@ -760,8 +760,21 @@ impl Config {
     /// differs (poles `z^(Δt_new/Δt_old)`, c rescaled to keep the steady-state level).
     pub fn ar_model(&self) -> Result<ArModel, ConfigError> {
         let ar = &self.ar;
+        // Both periods are checked here too: this is public and may be called without `validate`.
+        positive(
+            "autonomous.iteration_ms",
+            self.autonomous.iteration_ms,
+            60_000.0,
+            "(0, 60000] ms",
+        )?;
+        positive(
+            "ar.sample_period_ms",
+            ar.sample_period_ms,
+            60_000.0,
+            "(0, 60000] ms",
+        )?;
         let ratio = self.autonomous.iteration_ms / ar.sample_period_ms;
-        let (a_poly, c) = if (ratio - 1.0).abs() < 1e-12 || !ratio.is_finite() {
+        let (a_poly, c) = if (ratio - 1.0).abs() < 1e-12 {
             (ar.a.clone(), ar.c)
         } else {
             // Re-discretisation works on the MATLAB-sign polynomial; for the opposite sign flip a_i first.

@@ -447,3 +447,24 @@ fn the_ar_model_is_resampled_only_when_the_periods_differ() {
     assert!((level(&slower) - level(&same)).abs() < 1e-9);
     assert!((slower.phi()[1] + 0.721f64.powi(2)).abs() < 1e-9);
 }
+
+/// `ar_model` is public and may be called without `validate`: a period that is zero, negative or
+/// not finite is an error naming its field, never a model built from a meaningless ratio.
+#[test]
+fn the_ar_model_refuses_a_period_that_gives_no_resampling_ratio() {
+    for (iteration_ms, sample_period_ms, field) in [
+        (120.0, 0.0, "ar.sample_period_ms"),
+        (120.0, f64::NAN, "ar.sample_period_ms"),
+        (120.0, -120.0, "ar.sample_period_ms"),
+        (f64::INFINITY, 120.0, "autonomous.iteration_ms"),
+        (0.0, 120.0, "autonomous.iteration_ms"),
+    ] {
+        let mut c = Config::default();
+        c.autonomous.iteration_ms = iteration_ms;
+        c.ar.sample_period_ms = sample_period_ms;
+        match c.ar_model() {
+            Err(ConfigError::OutOfRange { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{iteration_ms} / {sample_period_ms}: {other:?}"),
+        }
+    }
+}
