@@ -256,7 +256,7 @@ impl FanucBridge {
         }
     }
 
-    /// Puts a request that could not go back at the front. It was just taken from the front or
+    /// Puts a request that could not be sent back at the front. It was just taken from the front or
     /// the queue was empty, so the queue stays within its bound (`truncate` keeps it so anyway).
     fn queue_front(&mut self, request: RobotRequest) {
         self.queued.push_front(request);

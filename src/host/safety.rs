@@ -964,7 +964,6 @@ mod tests {
         for k in 0..=robot_ms / 10 {
             m.observe_force(t(k * 10), 0.0);
         }
-        m.observe_force(t(robot_ms), 0.0);
         assert_eq!(
             m.tick(t(robot_ms)),
             None,

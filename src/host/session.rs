@@ -137,8 +137,8 @@ pub enum SessionEvent {
 /// How the session ended.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SessionOutcome {
-    /// The controller's outcome. After a safety stop its `summary.retract_confirmed` is true only
-    /// if the robot completed the session's own retract.
+    /// The controller's outcome. After a safety stop its `summary.retract_confirmed` says whether
+    /// the robot completed the session's own retract.
     pub outcome: Outcome,
     /// The safety monitor's latched violation, if it fired.
     pub safety_violation: Option<Violation>,
@@ -189,6 +189,8 @@ pub struct Session {
     /// When the session stops waiting for its own retract (the robot's reply and move timeouts
     /// after it was commanded): a robot that never answers must not keep the trial open.
     safety_retract_give_up_at: Option<Duration>,
+    /// The session commanded its own retract.
+    safety_retract_sent: bool,
     /// The robot completed the session's own retract.
     safety_retract_confirmed: bool,
     /// The controller's retract has been sent to the robot.
@@ -238,6 +240,7 @@ impl Session {
             outputs: VecDeque::new(),
             safety_retract_pending: false,
             safety_retract_give_up_at: None,
+            safety_retract_sent: false,
             safety_retract_confirmed: false,
             controller_retract_sent: false,
             outcome: None,
@@ -615,6 +618,7 @@ impl Session {
             self.push(SessionOutput::Robot(RobotRequest::Stop));
         }
         self.safety_retract_pending = true;
+        self.safety_retract_sent = true;
         let limits = &self.config.controller.limits;
         let wait_s = (limits.robot_reply_timeout_ms + limits.move_timeout_ms) / 1000.0;
         self.safety_retract_give_up_at =
@@ -720,10 +724,12 @@ impl Session {
         let Some(mut outcome) = self.outcome.clone() else {
             return;
         };
-        if self.safety_retract_give_up_at.is_some() {
-            // The session commanded its own retract: the retract is confirmed only if the robot
-            // completed it (the controller's was answered on its behalf, see `command`).
-            outcome.summary.retract_confirmed &= self.safety_retract_confirmed;
+        if self.safety_retract_sent {
+            // The session's own retract covers the controller's (it goes to the monitor's retract
+            // height): the retract is confirmed when the robot completed ours. The controller's
+            // own flag says nothing here: its retract was answered on its behalf (`command`), or
+            // the safety stop's fault ended it while it was under way.
+            outcome.summary.retract_confirmed = self.safety_retract_confirmed;
         }
         self.stage = Stage::Finished;
         let finished = SessionOutcome {
@@ -782,6 +788,11 @@ mod tests {
         position_mm: [f64; 3],
         wpr: Wpr,
         in_flight: Option<InFlight>,
+        /// Moves accepted behind the one in flight, executed in order (as the robot's motion
+        /// queue does): (seq, target, speed, whether it will complete).
+        queued: VecDeque<(u32, [f64; 3], f64, bool)>,
+        /// The moves the robot completed, in order.
+        completed: Vec<u32>,
         bias: Wrench,
         robot: RobotBehaviour,
         /// From this time on the sensor sends nothing.
@@ -809,6 +820,8 @@ mod tests {
                 position_mm: [0.0, 0.0, 30.0],
                 wpr,
                 in_flight: None,
+                queued: VecDeque::new(),
+                completed: Vec::new(),
                 bias,
                 robot: RobotBehaviour::default(),
                 sensor_silent_from: None,
@@ -851,9 +864,10 @@ mod tests {
                 ..
             } = request
             else {
-                // A stop: the robot halts where it is.
+                // A stop: the robot halts where it is and drops what it had queued.
                 self.position_mm = self.position_now();
                 self.in_flight = None;
+                self.queued.clear();
                 return;
             };
             let answer = if seq == SAFETY_RETRACT_SEQ {
@@ -871,9 +885,21 @@ mod tests {
             if self.robot.accept {
                 self.session.on_move_accepted(self.now, seq);
             }
-            // A new move replaces the one in flight, from where the robot is now.
-            let from_mm = self.position_now();
-            self.position_mm = from_mm;
+            let completes = answer == Answer::Complete && !self.robot.never_complete;
+            self.queued
+                .push_back((seq, target_mm, speed_mm_s, completes));
+            self.start_next();
+        }
+
+        /// Starts the next queued move from where the robot rests, unless one is in flight.
+        fn start_next(&mut self) {
+            if self.in_flight.is_some() {
+                return;
+            }
+            let Some((seq, target_mm, speed_mm_s, completes)) = self.queued.pop_front() else {
+                return;
+            };
+            let from_mm = self.position_mm;
             let distance_mm = (0..3)
                 .map(|i| (target_mm[i] - from_mm[i]).powi(2))
                 .sum::<f64>()
@@ -883,8 +909,7 @@ mod tests {
             } else {
                 Duration::from_millis(20)
             };
-            let done_at = (answer == Answer::Complete && !self.robot.never_complete)
-                .then(|| self.now + travel);
+            let done_at = completes.then(|| self.now + travel);
             self.in_flight = Some(InFlight {
                 seq,
                 from_mm,
@@ -907,14 +932,15 @@ mod tests {
             std::array::from_fn(|i| m.from_mm[i] + (m.target_mm[i] - m.from_mm[i]) * part)
         }
 
-        fn run(&mut self, seconds: f64) {
-            self.run_until(seconds, |_| false);
+        fn run(&mut self, until_s: f64) {
+            self.run_until(until_s, |_| false);
         }
 
-        /// Runs in 1 ms steps until the trial ends, `seconds` pass or `stop` holds.
-        fn run_until(&mut self, seconds: f64, stop: impl Fn(&Self) -> bool) {
+        /// Runs in 1 ms steps until the trial ends, the bench's clock reaches `until_s` or `stop`
+        /// holds.
+        fn run_until(&mut self, until_s: f64, stop: impl Fn(&Self) -> bool) {
             let mounting = self.session.config().mounting;
-            let end = Duration::from_secs_f64(seconds);
+            let end = Duration::from_secs_f64(until_s);
             while self.now < end && self.outcome.is_none() && !stop(self) {
                 self.now += Duration::from_millis(1);
                 if let Some(m) = self.in_flight
@@ -922,10 +948,12 @@ mod tests {
                 {
                     self.position_mm = m.target_mm;
                     self.in_flight = None;
+                    self.completed.push(m.seq);
                     self.session
                         .on_robot_state(self.now, m.target_mm, self.wpr, false);
                     self.session.on_move_done(self.now, m.seq);
                     self.drain();
+                    self.start_next();
                 }
                 if self.now.as_millis().is_multiple_of(24) {
                     // The robot publishes its state at about 41 Hz, as the R-J3iB server does.
@@ -1329,6 +1357,18 @@ mod tests {
             ),
             "no stop after the controller's retract: {after:?}"
         );
+        // The robot finished the controller's retract, then the monitor's, and the outcome says
+        // the retract was confirmed.
+        let RobotRequest::Move { seq, .. } = bench.requests[retract].1 else {
+            unreachable!()
+        };
+        assert_eq!(
+            bench.completed[bench.completed.len() - 2..],
+            [seq, SAFETY_RETRACT_SEQ]
+        );
+        let retract_z = bench.session.config().safety.retract_z_mm;
+        assert!((bench.position_mm[2] - retract_z).abs() < 1e-9);
+        assert!(outcome.outcome.summary.retract_confirmed);
     }
 
     /// An autonomous trial on the bench's tissue, with a threshold it reaches and a short

@@ -550,8 +550,9 @@ impl RobotBench {
 #[test]
 fn an_interrupt_mid_move_is_carried_to_the_robot_by_the_next_service() {
     // The interrupt ends the controller, which stops the move in flight and retracts; the stop
-    // latches the link, which must be re-armed (a RESET) before the retract can go. All of it leaves
-    // in the service after the interrupt, and the trial then ends with the retract confirmed.
+    // latches the link, which must be re-armed (a RESET) before the retract can go. The stop and the
+    // RESET leave in the service after the interrupt (the retract follows once the robot has
+    // answered the RESET), and the trial then ends with the retract confirmed.
     let mut bench = RobotBench::new();
     bench
         .host
@@ -578,6 +579,7 @@ fn an_interrupt_mid_move_is_carried_to_the_robot_by_the_next_service() {
     }
     assert!(approaching(&bench), "no approach by {:?}", bench.now);
     bench.step();
+    assert!(bench.robot.in_motion(), "the approach move is under way");
     let (stops, resets) = (bench.stops_sent.len(), bench.resets_sent.len());
     let interrupted_at = bench.now;
     bench.host.interrupt(interrupted_at, &mut bench.sink);

@@ -8,7 +8,7 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 pub(crate) const BIN: &str = env!("CARGO_BIN_EXE_palpate");
 
@@ -182,9 +182,10 @@ pub(crate) enum Watch {
 }
 
 /// Spawns `command` with the `watch`ed output piped (the other one left as `command` set it),
-/// waits at most `ready_within` until a line of it contains `ready_when` (readiness, never a
-/// sleep), sends the child SIGINT, and waits at most `exit_within` for it to exit. Returns its exit
-/// code (-1 for a signal) and every line of the watched output.
+/// waits at most `ready_within` in all until a line of it contains `ready_when` (readiness, never
+/// a sleep), sends the child SIGINT, and waits at most `exit_within` for it to exit. Returns its
+/// exit code (-1 for a signal) and every line of the watched output. A child that is not ready or
+/// does not exit in time is killed before the test fails.
 pub(crate) fn interrupt_command(
     mut command: Command,
     watch: Watch,
@@ -211,10 +212,14 @@ pub(crate) fn interrupt_command(
         }
     });
     let mut printed = Vec::new();
+    let ready_by = Instant::now() + ready_within;
     loop {
-        let line = rx.recv_timeout(ready_within).unwrap_or_else(|_| {
-            panic!("{command:?} printed no line with {ready_when:?}: {printed:?}")
-        });
+        let Ok(line) = rx.recv_timeout(ready_by.saturating_duration_since(Instant::now())) else {
+            let _ = child.kill();
+            panic!(
+                "{command:?} printed no line with {ready_when:?} within {ready_within:?}: {printed:?}"
+            );
+        };
         let ready = line.contains(ready_when);
         printed.push(line);
         if ready {
@@ -226,14 +231,17 @@ pub(crate) fn interrupt_command(
         .status()
         .expect("kill -INT");
     assert!(status.success());
+    let pid = child.id().to_string();
     let (done_tx, done_rx) = mpsc::channel();
     std::thread::spawn(move || {
         let _ = done_tx.send(child.wait());
     });
-    let exit = done_rx
-        .recv_timeout(exit_within)
-        .unwrap_or_else(|_| panic!("{command:?} did not exit within {exit_within:?} of SIGINT"))
-        .expect("wait");
+    let Ok(exit) = done_rx.recv_timeout(exit_within) else {
+        // The child moved to the waiting thread: kill it by its pid.
+        let _ = Command::new("kill").args(["-KILL", &pid]).status();
+        panic!("{command:?} did not exit within {exit_within:?} of SIGINT");
+    };
+    let exit = exit.expect("wait");
     // The reader thread ends with the pipe.
     while let Ok(line) = rx.recv_timeout(Duration::from_secs(5)) {
         printed.push(line);
