@@ -684,14 +684,10 @@ impl Session {
         kind: MoveKind,
     ) {
         if self.monitor.latched().is_some() {
-            // Latched: the session's own retract is already under way. The controller's retract is
-            // answered as done at once (it goes to the same place or lower, so ours covers it);
-            // whether the robot confirmed a retract is then told by ours (`check_finished`).
-            if kind == MoveKind::Retract {
-                if let Some(c) = self.controller.as_mut() {
-                    c.handle(timestamp(now), Input::MoveDone { seq });
-                }
-            } else if let Some(c) = self.controller.as_mut() {
+            // Latched: the session's own retract is already under way, and the outcome reports
+            // that retract (`check_finished`). The controller has been told of the fault, so the
+            // only move it can ask for is its own retract: refused, it finishes at once.
+            if let Some(c) = self.controller.as_mut() {
                 c.handle(
                     timestamp(now),
                     Input::MoveRejected {
@@ -727,8 +723,8 @@ impl Session {
         if self.safety_retract_sent {
             // The session's own retract covers the controller's (it goes to the monitor's retract
             // height): the retract is confirmed when the robot completed ours. The controller's
-            // own flag says nothing here: its retract was answered on its behalf (`command`), or
-            // the safety stop's fault ended it while it was under way.
+            // own flag says nothing here: its retract was refused while latched (`command`), or the
+            // safety stop's fault ended it while it was under way.
             outcome.summary.retract_confirmed = self.safety_retract_confirmed;
         }
         self.stage = Stage::Finished;
