@@ -666,12 +666,7 @@ impl Config {
             false,
             "[0, 10] N",
         )?;
-        positive(
-            "ar.sample_period_ms",
-            ar.sample_period_ms,
-            60_000.0,
-            "(0, 60000] ms",
-        )?;
+        // `ar_model` checks `ar.sample_period_ms` (and the iteration period) itself.
         self.ar_model().map(|_| ())?;
 
         let st = &self.stiffness;

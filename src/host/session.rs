@@ -189,8 +189,6 @@ pub struct Session {
     /// When the session stops waiting for its own retract (the robot's reply and move timeouts
     /// after it was commanded): a robot that never answers must not keep the trial open.
     safety_retract_give_up_at: Option<Duration>,
-    /// The session commanded its own retract.
-    safety_retract_sent: bool,
     /// The robot completed the session's own retract.
     safety_retract_confirmed: bool,
     /// The controller's retract has been sent to the robot.
@@ -240,7 +238,6 @@ impl Session {
             outputs: VecDeque::new(),
             safety_retract_pending: false,
             safety_retract_give_up_at: None,
-            safety_retract_sent: false,
             safety_retract_confirmed: false,
             controller_retract_sent: false,
             outcome: None,
@@ -618,7 +615,6 @@ impl Session {
             self.push(SessionOutput::Robot(RobotRequest::Stop));
         }
         self.safety_retract_pending = true;
-        self.safety_retract_sent = true;
         let limits = &self.config.controller.limits;
         let wait_s = (limits.robot_reply_timeout_ms + limits.move_timeout_ms) / 1000.0;
         self.safety_retract_give_up_at =
@@ -720,7 +716,8 @@ impl Session {
         let Some(mut outcome) = self.outcome.clone() else {
             return;
         };
-        if self.safety_retract_sent {
+        // The give-up time is set exactly when the session commands its own retract.
+        if self.safety_retract_give_up_at.is_some() {
             // The session's own retract covers the controller's (it goes to the monitor's retract
             // height): the retract is confirmed when the robot completed ours. The controller's
             // own flag says nothing here: its retract was refused while latched (`command`), or the
