@@ -20,7 +20,8 @@
 //!    transform);
 //! 4. the session's own timers fire;
 //! 5. the session's requests go to the bridge (moves and stops, through the Fanuc link's
-//!    envelope); when there was one, 2–5 run again (at most [`SERVICE_ROUNDS_MAX`] rounds).
+//!    envelope); when there was one, 2–5 run again (at most [`SERVICE_ROUNDS_MAX`] rounds; link
+//!    events a request of the last round leaves make the host due again at once).
 //!
 //! Outputs are polled: [`Host::poll_robot_transmit`], [`Host::poll_sensor_transmit`],
 //! [`Host::poll_timeout`], [`Host::outcome`]. The trace goes to a [`TraceSink`] given to each call.
@@ -149,6 +150,8 @@ pub struct Host {
     netft_deadline: Option<Duration>,
     /// [`Host::poll_timeout`], refreshed at the end of every [`Host::service`].
     deadline: Duration,
+    /// Rounds per [`Host::service`]: [`SERVICE_ROUNDS_MAX`] (lower only in tests).
+    service_rounds_max: usize,
 }
 
 impl Host {
@@ -177,6 +180,7 @@ impl Host {
             netft_touched: true,
             netft_deadline,
             deadline: Duration::ZERO,
+            service_rounds_max: SERVICE_ROUNDS_MAX,
         };
         host.deadline = host.compute_deadline();
         host
@@ -361,9 +365,10 @@ impl Host {
     }
 
     /// When [`Host::service`] must run next if nothing arrives: the earliest timer of the session
-    /// and both links. There always is one: the Fanuc link's heartbeat is always scheduled. Inputs
-    /// do not move it: a driver calls [`Host::service`] after feeding what arrived, as the runner
-    /// does after every wake.
+    /// and both links, or the last service's time when it left work (link events after its last
+    /// round). There always is one: the Fanuc link's heartbeat is always scheduled. Inputs do not
+    /// move it: a driver calls [`Host::service`] after feeding what arrived, as the runner does
+    /// after every wake.
     #[inline]
     pub fn poll_timeout(&self) -> Duration {
         debug_assert!(
@@ -426,10 +431,17 @@ impl Host {
         match self.trial.as_mut() {
             Some(trial) => {
                 let netft = self.netft_touched.then_some(&mut self.netft);
-                trial.service(now, &mut self.fanuc, netft, &mut self.robot_touched, sink);
-                // Work left over after the last round (events of a request in it) is for the next
-                // service.
-                if self.fanuc.has_events() || trial.session.has_output() {
+                trial.service(
+                    now,
+                    self.service_rounds_max,
+                    &mut self.fanuc,
+                    netft,
+                    &mut self.robot_touched,
+                    sink,
+                );
+                // Link events left after the last round (of a request in it; the session's output
+                // is drained by every round) are for the next service, which is due at once.
+                if self.fanuc.has_events() {
                     self.dirty = true;
                     self.robot_touched = true;
                 }
@@ -440,7 +452,17 @@ impl Host {
             self.netft_touched = false;
             self.netft_deadline = self.netft.poll_timeout();
         }
-        self.deadline = self.compute_deadline();
+        self.deadline = if self.dirty {
+            now
+        } else {
+            self.compute_deadline()
+        };
+    }
+
+    /// Lowers the rounds per service, to reach the bound in a test.
+    #[cfg(test)]
+    pub(crate) fn set_service_rounds_max(&mut self, rounds: usize) {
+        self.service_rounds_max = rounds;
     }
 
     fn standby_service(&mut self) {
@@ -473,12 +495,13 @@ impl Trial {
     fn service<S: TraceSink + ?Sized>(
         &mut self,
         now: Duration,
+        rounds_max: usize,
         fanuc: &mut FanucLink,
         mut netft: Option<&mut NetftLink>,
         robot_touched: &mut bool,
         sink: &mut S,
     ) {
-        for _ in 0..SERVICE_ROUNDS_MAX {
+        for _ in 0..rounds_max {
             // Without a change on the robot side (bytes, a close, a timer, a request), the bridge
             // has nothing to forward and a waiting move would be refused again as it just was.
             if *robot_touched {

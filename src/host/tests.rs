@@ -493,6 +493,38 @@ impl RobotBench {
         bench
     }
 
+    /// A bench whose static trial's approach move is under way on the robot.
+    fn approaching() -> Self {
+        let mut bench = Self::new();
+        bench
+            .host
+            .start_trial(
+                bench.now,
+                bench.session.clone(),
+                Mode::Static,
+                &mut bench.sink,
+            )
+            .expect("a valid trial");
+        let approach_sent = |b: &Self| {
+            b.sink.requests.iter().any(|r| {
+                matches!(
+                    r,
+                    RobotRequest::Move {
+                        kind: MoveKind::Approach,
+                        ..
+                    }
+                )
+            })
+        };
+        while !approach_sent(&bench) && bench.now < ms(5000) {
+            bench.step();
+        }
+        assert!(approach_sent(&bench), "no approach by {:?}", bench.now);
+        bench.step();
+        assert!(bench.robot.in_motion(), "the approach move is under way");
+        bench
+    }
+
     /// One millisecond: robot bytes and a datagram in, one service, the host's bytes out. After
     /// every service no link event is left behind: the runner sleeps until the next deadline, so
     /// an event left over would wait for it.
@@ -553,33 +585,7 @@ fn an_interrupt_mid_move_is_carried_to_the_robot_by_the_next_service() {
     // latches the link, which must be re-armed (a RESET) before the retract can go. The stop and the
     // RESET leave in the service after the interrupt (the retract follows once the robot has
     // answered the RESET), and the trial then ends with the retract confirmed.
-    let mut bench = RobotBench::new();
-    bench
-        .host
-        .start_trial(
-            bench.now,
-            bench.session.clone(),
-            Mode::Static,
-            &mut bench.sink,
-        )
-        .expect("a valid trial");
-    let approaching = |b: &RobotBench| {
-        b.sink.requests.iter().any(|r| {
-            matches!(
-                r,
-                RobotRequest::Move {
-                    kind: MoveKind::Approach,
-                    ..
-                }
-            )
-        })
-    };
-    while !approaching(&bench) && bench.now < ms(5000) {
-        bench.step();
-    }
-    assert!(approaching(&bench), "no approach by {:?}", bench.now);
-    bench.step();
-    assert!(bench.robot.in_motion(), "the approach move is under way");
+    let mut bench = RobotBench::approaching();
     let (stops, resets) = (bench.stops_sent.len(), bench.resets_sent.len());
     let interrupted_at = bench.now;
     bench.host.interrupt(interrupted_at, &mut bench.sink);
@@ -606,4 +612,30 @@ fn an_interrupt_mid_move_is_carried_to_the_robot_by_the_next_service() {
     );
     assert!(outcome.outcome.summary.retract_confirmed);
     assert!(bench.sink.requests.last().is_some_and(is_retract));
+}
+
+#[test]
+fn work_left_by_the_last_service_round_is_due_at_once() {
+    // The rounds of one service are bounded. When the last round's request leaves link events
+    // (a stop latches the link, which reports it), the host is due again at that instant, so a
+    // driver sleeping until `poll_timeout` carries them at once rather than at the next timer.
+    let mut bench = RobotBench::approaching();
+    bench.host.set_service_rounds_max(1);
+    let now = bench.now;
+    bench.host.interrupt(now, &mut bench.sink);
+    bench.host.service(now, &mut bench.sink);
+    assert!(
+        bench.host.fanuc().has_events(),
+        "the stop's latch is left after the only round"
+    );
+    assert_eq!(bench.host.poll_timeout(), now, "due again at once");
+    bench.host.service(now, &mut bench.sink);
+    assert!(
+        !bench.host.fanuc().has_events(),
+        "the next service at the same instant carries what was left"
+    );
+    assert!(
+        bench.host.poll_timeout() > now,
+        "nothing is left: the next timer"
+    );
 }
