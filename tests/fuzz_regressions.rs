@@ -177,7 +177,7 @@ fn world_collision_with_reply_before_execution_keeps_the_robot_above_the_floor()
         .outcome
         .reason;
     assert!(
-        matches!(reason, EndReason::SensorFault { reason } if reason.contains("Saturation")),
+        matches!(reason, EndReason::SensorFault { reason } if reason.contains("transducer saturated")),
         "{reason:?}"
     );
     assert_eq!(check.moves, 0, "a saturated tare moves nothing");

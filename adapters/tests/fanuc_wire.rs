@@ -279,6 +279,22 @@ fn layout_table_is_pinned_and_in_the_docs() {
 }
 
 #[test]
+fn a_rejection_reason_reads_as_words_with_its_wire_code() {
+    assert_eq!(
+        RejectReason::StepTooLong.to_string(),
+        "step too long (reason 4)"
+    );
+    assert_eq!(
+        RejectReason::BelowFloor.to_string(),
+        "target below the depth floor (reason 3)"
+    );
+    assert_eq!(
+        RejectReason::Other(42).to_string(),
+        "unknown reason (reason 42)"
+    );
+}
+
+#[test]
 fn encoded_sizes_match_layouts() {
     for (name, frame) in samples() {
         let bytes = frame.to_bytes();

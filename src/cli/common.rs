@@ -74,7 +74,7 @@ impl Progress for Spinner {
         };
         self.message(format!(
             "{mode}: {} (trial {:.1} s)",
-            crate::rt::words::phase(phase),
+            crate::host::words::phase(phase),
             elapsed.as_secs_f64()
         ));
     }

@@ -14,10 +14,10 @@ use serde::Serialize;
 use super::common::{Spinner, load_config};
 use super::exit;
 use crate::host::trace::NullSink;
+use crate::host::words;
 use crate::rt::bench::{self, BoxInfo, SensorBench, SensorWake};
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::recording::{CsvTable, ForceRecord, Recorder, RecorderOptions};
-use crate::rt::words;
 
 /// Where the sensor is: a cell config's `[netft]`, or a box address.
 #[derive(Debug, Clone, Args)]

@@ -9,8 +9,8 @@ use serde::Serialize;
 use adapters::netft::wire::Status;
 
 use super::exit;
+use crate::host::words;
 use crate::rt::runner::{Connection, ProbeReport};
-use crate::rt::words;
 
 pub(super) fn print_probe(p: &ProbeReport) {
     let d = &p.netft_config;

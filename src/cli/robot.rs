@@ -16,9 +16,9 @@ use super::common::load_config;
 use super::exit;
 use crate::analysis::stats::percentile;
 use crate::host::safety::{SafetyMonitor, Verdict};
+use crate::host::words;
 use crate::rt::bench::{Heartbeats, RobotBench, RobotWake};
 use crate::rt::cellconfig::CellConfig;
-use crate::rt::words;
 
 /// Where the robot is.
 #[derive(Debug, Clone, Args)]
@@ -732,7 +732,7 @@ async fn armed_move(bench: &mut RobotBench, target: Pose, speed_mm_s: f32) -> Mo
                 }) => {
                     let text = format!(
                         "the robot rejected the move: {} (alarm {alarm_code})",
-                        words::reject_reason(reason)
+                        reason
                     );
                     return if words::is_envelope_reason(reason) {
                         Moved::Refused(format!(

@@ -8,9 +8,9 @@ use super::common::{check_live, finish, load_config};
 use super::exit;
 use super::probe::{print_probe, print_probe_json, probe_and_close};
 use super::trials::run_plan;
+use crate::host::words::{self, num as n};
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::runner::Connection;
-use crate::rt::words::{self, num as n};
 
 fn print_plan(cell: &CellConfig, plan: RunMode, threshold_kpa: Option<f64>) {
     let g = &cell.geometry;

@@ -301,7 +301,7 @@ impl FanucBridge {
                     reason,
                     alarm_code,
                 }) => {
-                    let why = format!("robot rejected move: {reason:?} (alarm {alarm_code})");
+                    let why = format!("robot rejected move: {reason} (alarm {alarm_code})");
                     match self.controller_seq(seq) {
                         Some(c) => session.on_move_rejected(now, c, why),
                         None => session.on_robot_fault(now, why),
@@ -361,7 +361,10 @@ pub fn netft_event(
             | NetftFault::Stale { .. }
             | NetftFault::Disconnected { .. }
             | NetftFault::Reboot { .. } => {
-                session.on_sensor_fault(now, format!("net f/t: {fault:?}"));
+                session.on_sensor_fault(
+                    now,
+                    format!("net f/t: {}", super::words::netft_fault(fault)),
+                );
                 (None, None)
             }
             other => (None, Some(GlueNote::SensorWarning { fault: *other })),

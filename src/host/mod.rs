@@ -39,6 +39,7 @@ pub mod glue;
 pub mod safety;
 pub mod session;
 pub mod trace;
+pub mod words;
 
 #[cfg(test)]
 mod tests;
@@ -533,7 +534,8 @@ impl Trial {
         if latched != self.reported_latch.as_ref() {
             self.reported_latch = latched.cloned();
             if let Some(fault) = latched {
-                self.log.fault(format!("fanuc link: {fault}"));
+                self.log
+                    .fault(format!("fanuc link: {}", words::fanuc_fault(fault)));
             }
         }
     }
@@ -585,7 +587,7 @@ impl Trial {
             }
             if let Some(note) = note {
                 if let GlueNote::SensorWarning { fault } = &note {
-                    log.fault(format!("net f/t: {fault:?}"));
+                    log.fault(format!("net f/t: {}", words::netft_fault(fault)));
                 }
                 sink.record(now, TraceItem::Note(&note));
             }

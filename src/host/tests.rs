@@ -135,7 +135,7 @@ fn sensor_warnings_are_logged_up_to_the_bound_and_the_trial_goes_on() {
     assert!(
         log.faults
             .iter()
-            .all(|f| f.starts_with("net f/t: Malformed")),
+            .all(|f| f.starts_with("net f/t: a datagram of") && f.ends_with("does not decode")),
         "{:?}",
         &log.faults[..3]
     );

@@ -2,8 +2,9 @@
 //! a serial line and the clock), MCAP [`recording`] and reading ([`mcapread`]), [`replay`] (the host
 //! plus a recording's inputs), the in-process emulators of `palpate demo` ([`embedded`]), opt-in
 //! real-time scheduling ([`realtime`]), the TOML cell configuration ([`cellconfig`]), the one-device
-//! drivers of the bench tools ([`bench`]), device states in words ([`words`]) and the world's
-//! real-time [`twin`] (the demo's trial pair on loopback, for comparing the two).
+//! drivers of the bench tools ([`bench`]) and the world's real-time [`twin`] (the demo's trial pair
+//! on loopback, for comparing the two). Device states in words are the host's
+//! ([`crate::host::words`]).
 
 pub mod bench;
 pub mod cellconfig;
@@ -14,4 +15,3 @@ pub mod recording;
 pub mod replay;
 pub mod runner;
 pub mod twin;
-pub mod words;

@@ -430,7 +430,7 @@ fn hex(bytes: &[u8]) -> String {
 
 fn describe_fanuc(bytes: &[u8]) -> String {
     match adapters::fanuc::wire::decode_frame(bytes) {
-        Ok((frame, used)) if used == bytes.len() => crate::rt::words::fanuc_frame(&frame),
+        Ok((frame, used)) if used == bytes.len() => crate::host::words::fanuc_frame(&frame),
         _ => format!("{} bytes {}", bytes.len(), hex(bytes)),
     }
 }

@@ -130,7 +130,7 @@ pub enum Fault {
         waited_ms: u64,
     },
     /// The robot rejected a move.
-    #[error("move {seq} rejected: {reason:?} (alarm {alarm_code})")]
+    #[error("move {seq} rejected: {reason} (alarm {alarm_code})")]
     MoveRejected {
         /// Move seq.
         seq: i32,
@@ -140,7 +140,7 @@ pub enum Fault {
         alarm_code: i32,
     },
     /// A FAILURE reply after a SUCCESS for the same move (the reply-before-execution quirk).
-    #[error("move {seq} rejected after acceptance: {reason:?} (alarm {alarm_code})")]
+    #[error("move {seq} rejected after acceptance: {reason} (alarm {alarm_code})")]
     LateRejection {
         /// Move seq.
         seq: i32,

@@ -11,6 +11,8 @@
 //! type, a wrong length for its type or an invalid header/field is consumed whole and reported as a
 //! recoverable error, so framing is never silently lost.
 
+use std::fmt;
+
 use thiserror::Error;
 
 pub use super::layout::{FieldLayout, LAYOUTS, MessageLayout, layout_table_markdown};
@@ -460,6 +462,28 @@ pub enum RejectReason {
     SoftLimit,
     /// Any other code.
     Other(i32),
+}
+
+impl fmt::Display for RejectReason {
+    /// The reason in words, with its wire code: `target below the depth floor (reason 3)`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let words = match self {
+            Self::Accepted => "accepted",
+            Self::SequenceGap => "sequence gap",
+            Self::OutsideBox => "target outside the box",
+            Self::BelowFloor => "target below the depth floor",
+            Self::StepTooLong => "step too long",
+            Self::SpeedOutOfRange => "speed out of range",
+            Self::NotReady => "robot not ready",
+            Self::Latched => "server latched (RESET needed)",
+            Self::QueueFull => "motion queue full",
+            Self::FrameMismatch => "UFRAME/UTOOL mismatch",
+            Self::InvalidValue => "invalid (non-finite) value",
+            Self::SoftLimit => "soft workspace limit (MOTN-017)",
+            Self::Other(_) => "unknown reason",
+        };
+        write!(f, "{words} (reason {})", self.code())
+    }
 }
 
 impl RejectReason {

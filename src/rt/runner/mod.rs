@@ -377,7 +377,7 @@ impl Connection {
         let netft_notes = standby
             .netft_notes
             .iter()
-            .map(crate::rt::words::netft_event)
+            .map(crate::host::words::netft_event)
             .collect();
         let fanuc = self.host.fanuc();
         let status = fanuc.latest_status().map(|(_, s)| s);
@@ -399,7 +399,7 @@ impl Connection {
                 let p = s.pose;
                 [p.x_mm, p.y_mm, p.z_mm, p.w_deg, p.p_deg, p.r_deg].map(f64::from)
             }),
-            fanuc_latched: fanuc.latched().map(crate::rt::words::fanuc_fault),
+            fanuc_latched: fanuc.latched().map(crate::host::words::fanuc_fault),
             netft_notes,
             elapsed_s: elapsed.as_secs_f64(),
         }
@@ -564,7 +564,7 @@ impl Connection {
             .standby()
             .fanuc_events
             .iter()
-            .map(crate::rt::words::fanuc_event)
+            .map(crate::host::words::fanuc_event)
             .collect()
     }
 }

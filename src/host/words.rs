@@ -76,26 +76,6 @@ pub fn not_ready_because(s: &RobotStatus) -> String {
     why.join(", ")
 }
 
-/// A CART_MOVE_REPLY reason in words, with its code.
-pub fn reject_reason(r: RejectReason) -> String {
-    let words = match r {
-        RejectReason::Accepted => "accepted",
-        RejectReason::SequenceGap => "sequence gap",
-        RejectReason::OutsideBox => "target outside the box",
-        RejectReason::BelowFloor => "target below the depth floor",
-        RejectReason::StepTooLong => "step too long",
-        RejectReason::SpeedOutOfRange => "speed out of range",
-        RejectReason::NotReady => "robot not ready",
-        RejectReason::Latched => "server latched (RESET needed)",
-        RejectReason::QueueFull => "motion queue full",
-        RejectReason::FrameMismatch => "UFRAME/UTOOL mismatch",
-        RejectReason::InvalidValue => "invalid (non-finite) value",
-        RejectReason::SoftLimit => "soft workspace limit (MOTN-017)",
-        RejectReason::Other(_) => "unknown reason",
-    };
-    format!("{words} (reason {})", r.code())
-}
-
 /// True for the reasons that are the robot's envelope (box, floor, step, speed, soft limit).
 pub fn is_envelope_reason(r: RejectReason) -> bool {
     matches!(
@@ -144,7 +124,7 @@ pub fn fanuc_fault(f: &FanucFault) -> String {
             alarm_code,
         } => format!(
             "the robot rejected move {seq}: {} (alarm {alarm_code})",
-            reject_reason(*reason)
+            reason
         ),
         FanucFault::LateRejection {
             seq,
@@ -152,7 +132,7 @@ pub fn fanuc_fault(f: &FanucFault) -> String {
             alarm_code,
         } => format!(
             "the robot rejected move {seq} after accepting it: {} (alarm {alarm_code})",
-            reject_reason(*reason)
+            reason
         ),
         FanucFault::MotionAborted { seq, alarm_code } => {
             format!("the robot aborted move {seq} (alarm {alarm_code})")
@@ -408,12 +388,7 @@ pub fn fanuc_frame(frame: &Frame) -> String {
             m.uframe,
             m.utool
         ),
-        Body::CartMoveReply(r) => format!(
-            "seq {}: {} (alarm {})",
-            r.seq,
-            reject_reason(r.reason),
-            r.alarm_code
-        ),
+        Body::CartMoveReply(r) => format!("seq {}: {} (alarm {})", r.seq, r.reason, r.alarm_code),
         Body::CartState(s) => format!(
             "seq {} at {}, in motion {}, done seq {}",
             s.seq,
@@ -482,11 +457,7 @@ mod tests {
     }
 
     #[test]
-    fn a_rejection_names_the_reason_and_its_code() {
-        assert_eq!(
-            reject_reason(RejectReason::StepTooLong),
-            "step too long (reason 4)"
-        );
+    fn the_envelope_reasons_are_the_robots_limits() {
         assert!(is_envelope_reason(RejectReason::BelowFloor));
         assert!(!is_envelope_reason(RejectReason::NotReady));
     }
