@@ -9,7 +9,7 @@ use crate::io::{
     Command, EndReason, Event, Input, IterationRecord, Mode, MoveKind, Outcome, Output, Phase,
     StepStats, Summary, Warning,
 };
-use crate::surface::{RestPoint, SurfaceEstimate, SurfaceSource, fit_surface};
+use crate::surface::{RestPoint, SurfaceEstimate, SurfaceFitFailure, SurfaceSource, fit_surface};
 use crate::time::{Timestamp, ms_to_duration, secs_to_nanos};
 use crate::timer::{Timer, TimerTable};
 
@@ -517,15 +517,29 @@ impl Controller {
         {
             return;
         }
-        if let Ok(estimate) = fit_surface(
+        if let Ok(estimate) = self.fit_rest_points(detected_z_mm) {
+            self.adopt_surface(now, estimate);
+        }
+    }
+
+    /// The contact-point fit of the rest points so far around `detected_z_mm`, searched from one
+    /// approach step below it.
+    fn fit_rest_points(
+        &mut self,
+        detected_z_mm: f64,
+    ) -> Result<SurfaceEstimate, SurfaceFitFailure> {
+        fit_surface(
             self.rest_points.make_contiguous(),
             detected_z_mm,
             self.cfg.contact.approach_step_mm,
             &self.cfg.surface_fit,
-        ) {
-            self.surface = Some(estimate);
-            self.event(Event::SurfaceEstimated { t: now, estimate });
-        }
+        )
+    }
+
+    /// Makes `estimate` the trial's surface and reports it.
+    fn adopt_surface(&mut self, now: Timestamp, estimate: SurfaceEstimate) {
+        self.surface = Some(estimate);
+        self.event(Event::SurfaceEstimated { t: now, estimate });
     }
 
     /// Makes the trial's surface estimate from the carried one (if it agrees with this trial's
@@ -552,8 +566,7 @@ impl Controller {
                     points: 0,
                     source: SurfaceSource::Carried,
                 };
-                self.surface = Some(estimate);
-                self.event(Event::SurfaceEstimated { t: now, estimate });
+                self.adopt_surface(now, estimate);
                 return;
             }
             self.event(Event::Warning {
@@ -564,17 +577,8 @@ impl Controller {
                 },
             });
         }
-        let fit = fit_surface(
-            self.rest_points.make_contiguous(),
-            detected_z_mm,
-            below_mm,
-            &self.cfg.surface_fit,
-        );
-        match fit {
-            Ok(estimate) => {
-                self.surface = Some(estimate);
-                self.event(Event::SurfaceEstimated { t: now, estimate });
-            }
+        match self.fit_rest_points(detected_z_mm) {
+            Ok(estimate) => self.adopt_surface(now, estimate),
             Err(failure) => self.event(Event::Warning {
                 t: now,
                 warning: Warning::SurfaceFitFailed { failure },
