@@ -1,6 +1,6 @@
 //! Device states and faults in words, with units and fixed precision, for people: what the command
-//! line prints and the probe report carries. Nothing here is Rust `Debug` text; machines read the
-//! JSON, which keeps the structured values.
+//! line prints, the probe report carries and the host's trial faults keep. Nothing here is Rust
+//! `Debug` text; machines read the JSON, which keeps the structured values.
 
 use adapters::fanuc::envelope::EnvelopeError;
 use adapters::fanuc::link::{Event as FanucEvent, Fault as FanucFault, MoveError, Port};
