@@ -151,7 +151,8 @@ pub struct Host {
     netft_deadline: Option<Duration>,
     /// [`Host::poll_timeout`], refreshed at the end of every [`Host::service`].
     deadline: Duration,
-    /// Rounds per [`Host::service`]: [`SERVICE_ROUNDS_MAX`] (lower only in tests).
+    /// Rounds per [`Host::service`] in a test, which may lower it (else [`SERVICE_ROUNDS_MAX`]).
+    #[cfg(test)]
     service_rounds_max: usize,
 }
 
@@ -181,6 +182,7 @@ impl Host {
             netft_touched: true,
             netft_deadline,
             deadline: Duration::ZERO,
+            #[cfg(test)]
             service_rounds_max: SERVICE_ROUNDS_MAX,
         };
         host.deadline = host.compute_deadline();
@@ -429,23 +431,18 @@ impl Host {
             self.netft.handle_timeout(now);
             self.netft_touched = true;
         }
+        let rounds_max = self.service_rounds_max();
         match self.trial.as_mut() {
             Some(trial) => {
                 let netft = self.netft_touched.then_some(&mut self.netft);
                 trial.service(
                     now,
-                    self.service_rounds_max,
+                    rounds_max,
                     &mut self.fanuc,
                     netft,
                     &mut self.robot_touched,
                     sink,
                 );
-                // Link events left after the last round (of a request in it; the session's output
-                // is drained by every round) are for the next service, which is due at once.
-                if self.fanuc.has_events() {
-                    self.dirty = true;
-                    self.robot_touched = true;
-                }
             }
             None => self.standby_service(),
         }
@@ -453,11 +450,24 @@ impl Host {
             self.netft_touched = false;
             self.netft_deadline = self.netft.poll_timeout();
         }
-        self.deadline = if self.dirty {
-            now
-        } else {
-            self.compute_deadline()
-        };
+        self.deadline = self.compute_deadline();
+        // Link events left after the last round (of a request in it; the session's output is
+        // drained by every round, and without a trial every event is) are for the next service,
+        // which is due at once.
+        if self.fanuc.has_events() {
+            self.dirty = true;
+            self.robot_touched = true;
+            self.deadline = now;
+        }
+    }
+
+    /// Rounds per service: [`SERVICE_ROUNDS_MAX`], a constant outside tests.
+    #[inline]
+    fn service_rounds_max(&self) -> usize {
+        #[cfg(test)]
+        return self.service_rounds_max;
+        #[cfg(not(test))]
+        SERVICE_ROUNDS_MAX
     }
 
     /// Lowers the rounds per service, to reach the bound in a test.
