@@ -156,6 +156,14 @@ impl WorldConfig {
     pub fn true_surface_z_mm(&self) -> f64 {
         self.geometry.site_mm[2] + self.surface_offset_mm
     }
+
+    /// The phantom this world presses into: `phantom` if set, else the preset in the material.
+    #[must_use]
+    pub fn phantom_config(&self) -> PhantomConfig {
+        self.phantom
+            .clone()
+            .unwrap_or_else(|| self.preset.phantom(self.material))
+    }
 }
 
 /// Why a world could not be built.
@@ -436,11 +444,7 @@ impl World {
         let fanuc = FanucLink::new(fanuc_config, now);
 
         // The phantom under the probe, behind the Net F/T box.
-        let phantom_config = config
-            .phantom
-            .clone()
-            .unwrap_or_else(|| config.preset.phantom(config.material));
-        let phantom = Phantom::new(phantom_config)?;
+        let phantom = Phantom::new(config.phantom_config())?;
         let surface_z_mm = g.site_mm[2] + config.surface_offset_mm;
         let probe = ProbePose {
             tip_mm: start,
