@@ -7,5 +7,6 @@ pub mod campaign;
 mod hash;
 pub mod netem;
 pub mod shard;
+pub mod site;
 pub mod tissue;
 pub mod world;

@@ -21,12 +21,15 @@ use adapters::fanuc::link::{Link as FanucLink, LinkConfig as FanucLinkConfig, Po
 use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
 use controller::Mode;
 use mock_hw::netft::{FaultOptions as NetftFaults, NetFtBox, NetFtOptions};
-use mock_hw::phantom::{Material, Phantom, PhantomConfig, PhantomConfigError, Preset};
+use mock_hw::phantom::{
+    Material, NoduleMaterial, Phantom, PhantomConfig, PhantomConfigError, Preset, Viscoelastic,
+};
 use mock_hw::robot::{FaultKnobs, Output as RobotOutput, RobotConfig, RobotModel};
 use serde::{Deserialize, Serialize};
 
 use super::hash::{self, TraceHash};
 use super::netem::{self, LinkKind, Netem, NetemConfig, NetemConfigError};
+use super::site::{SiteError, SitePlacement};
 use super::tissue::{ProbePose, TissueSource};
 use crate::host::frames::Wrench;
 use crate::host::geometry::CellGeometry;
@@ -92,6 +95,17 @@ pub struct WorldConfig {
     pub material: Material,
     /// A full phantom description instead of the preset and material, if set.
     pub phantom: Option<PhantomConfig>,
+    /// What the nodules are made of, if not the material's own (`phantom.nodule_material`).
+    pub nodule_material: Option<NoduleMaterial>,
+    /// The background's instantaneous modulus E(0⁺), kPa, if not the material's
+    /// (`phantom.modulus_kpa`).
+    pub modulus_kpa: Option<f64>,
+    /// The background's relaxation, if not the material's (`phantom.relaxation`).
+    pub relaxation: Option<Viscoelastic>,
+    /// The layer's thickness, mm, if not the material's 40 mm (`phantom.thickness_mm`).
+    pub thickness_mm: Option<f64>,
+    /// Where on the phantom the probe palpates (`phantom.site`).
+    pub site: SitePlacement,
     /// The cell: site, box, floor. Applied to the session, the adapter and the robot model.
     pub geometry: CellGeometry,
     /// True height of the phantom's surface minus the nominal one, millimetres (the controller must
@@ -129,6 +143,11 @@ impl Default for WorldConfig {
             preset: Preset::Nodule12,
             material: Material::default(),
             phantom: None,
+            nodule_material: None,
+            modulus_kpa: None,
+            relaxation: None,
+            thickness_mm: None,
+            site: SitePlacement::DEFAULT,
             geometry: CellGeometry::default(),
             surface_offset_mm: 0.0,
             session: SessionConfig::default(),
@@ -157,12 +176,51 @@ impl WorldConfig {
         self.geometry.site_mm[2] + self.surface_offset_mm
     }
 
-    /// The phantom this world presses into: `phantom` if set, else the preset in the material.
+    /// The phantom this world presses into, in the phantom frame whose origin is the palpated
+    /// point: `phantom` if set, else the preset in the material; then the `phantom.*` overrides
+    /// that are set (nodule material, modulus, relaxation, thickness), and every inclusion moved
+    /// by the site offset ([`WorldConfig::site_offset_xy_mm`]).
     #[must_use]
     pub fn phantom_config(&self) -> PhantomConfig {
-        self.phantom
+        let mut c = self
+            .phantom
             .clone()
-            .unwrap_or_else(|| self.preset.phantom(self.material))
+            .unwrap_or_else(|| self.preset.phantom(self.material));
+        if let Some(modulus_kpa) = self.modulus_kpa {
+            // The nodules keep their own modulus: their ratio follows the background.
+            let old_kpa = c.block.modulus_kpa;
+            for inc in &mut c.inclusions {
+                inc.modulus_ratio = (inc.modulus_ratio * old_kpa / modulus_kpa).max(1.0);
+            }
+            c.block.modulus_kpa = modulus_kpa;
+        }
+        if let Some(nodule) = self.nodule_material {
+            for inc in &mut c.inclusions {
+                inc.modulus_ratio = nodule.modulus_ratio(c.block.modulus_kpa);
+            }
+        }
+        if let Some(relaxation) = self.relaxation {
+            c.viscoelastic = relaxation;
+        }
+        if let Some(thickness_mm) = self.thickness_mm {
+            c.block.thickness_mm = thickness_mm;
+        }
+        let [ox, oy] = self.site_offset_xy_mm();
+        for inc in &mut c.inclusions {
+            inc.x_mm -= ox;
+            inc.y_mm -= oy;
+        }
+        c
+    }
+
+    /// The palpated point's offset from the nodule axis in this trial, phantom frame,
+    /// millimetres (drawn from the world's seed when the site rule draws).
+    #[must_use]
+    pub fn site_offset_xy_mm(&self) -> [f64; 2] {
+        self.site.offset_xy_mm(
+            derive_seed(self.seed, SITE_SEED_PART),
+            self.session.controller.geometry.lateral_axis,
+        )
     }
 }
 
@@ -176,6 +234,9 @@ pub enum WorldError {
     /// The phantom refused its configuration.
     #[error("world: phantom: {0}")]
     Phantom(#[from] PhantomConfigError),
+    /// The site rule refused its configuration.
+    #[error("world: {0}")]
+    Site(#[from] SiteError),
     /// A network emulator refused its configuration.
     #[error("world: faults.{link}: {error}")]
     Netem {
@@ -302,6 +363,9 @@ impl TraceSink for Hashing<'_> {
 }
 
 /// A seed for part `part`, derived from the world's seed (SplitMix64).
+/// The part of the world's seed that draws the site (after the parts 1–10 of the devices).
+const SITE_SEED_PART: u64 = 11;
+
 fn derive_seed(seed: u64, part: u64) -> u64 {
     mock_hw::seed::mix(seed.wrapping_add(part.wrapping_mul(mock_hw::seed::GAMMA)))
 }
@@ -444,6 +508,7 @@ impl World {
         let fanuc = FanucLink::new(fanuc_config, now);
 
         // The phantom under the probe, behind the Net F/T box.
+        config.site.validate()?;
         let phantom = Phantom::new(config.phantom_config())?;
         let surface_z_mm = g.site_mm[2] + config.surface_offset_mm;
         let probe = ProbePose {

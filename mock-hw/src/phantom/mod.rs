@@ -46,7 +46,10 @@ pub use config::{
     SILICONE_NODULE_MODULUS_RATIO, SLS_RELAXATION_FRACTION, SLS_RELAXATION_TIME_S, Viscoelastic,
     ViscoelasticFormError,
 };
-pub use material::{Material, ParseMaterialError};
+pub use material::{
+    Material, NoduleMaterial, ParseMaterialError, ParseNoduleMaterialError,
+    SYLGARD_184_RT_MODULUS_KPA,
+};
 pub use model::{ContactWrench, Phantom, ProbePosition};
 pub use preset::{ParsePresetError, Preset};
 pub use transducer::{Load, Reading, SampleClock, SensorRange, Transducer, TransducerConfig};
