@@ -81,12 +81,12 @@ def inclusion_box(diameters=DIAMETERS, offsets=OFFSETS):
             -(NODULE_TOP + max(diameters)) - m, -NODULE_TOP + m)
 
 
-def _target(x, s: Sizes3D, box):
+def _target(x, s: Sizes3D, box, extra=()):
     X, Y, Z = x
     t = np.full(X.shape, np.inf)
-    x0, x1, ym, zmin, zmax = box
-    inb = (X >= x0) & (X <= x1) & (Y <= ym) & (Z >= zmin) & (Z <= zmax)
-    t[inb] = s.near
+    for (x0, x1, ym, zmin, zmax), size in [(box, s.near)] + list(extra):
+        inb = (X >= x0) & (X <= x1) & (Y <= ym) & (Z >= zmin) & (Z <= zmax)
+        t[inb] = np.minimum(t[inb], size)
     r = np.hypot(X, Y)
     ring = (r <= 8.0) & (Z >= -4.0)
     t[ring] = np.minimum(t[ring], s.ring)
@@ -95,8 +95,12 @@ def _target(x, s: Sizes3D, box):
     return t
 
 
-def build_mesh3d(h=H, W=60.0, sizes: Sizes3D = Sizes3D(), box=None, max_passes=20):
-    """The graded, bisection-refined half-model MeshTet (y >= 0)."""
+def build_mesh3d(h=H, W=60.0, sizes: Sizes3D = Sizes3D(), box=None, max_passes=20,
+                 extra=()):
+    """The graded, bisection-refined half-model MeshTet (y >= 0).
+
+    ``extra``: further (box, size) pairs refined to that size (a local refinement).
+    """
     if box is None:
         box = inclusion_box()
     x0, x1, ym, zmin, _ = box
@@ -112,8 +116,8 @@ def build_mesh3d(h=H, W=60.0, sizes: Sizes3D = Sizes3D(), box=None, max_passes=2
         pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
         size = np.max([np.linalg.norm(p[:, t[i]] - p[:, t[j]], axis=0) for i, j in pairs],
                       axis=0)
-        tgt = np.min([_target(p[:, t[i]], s, box) for i in range(4)]
-                     + [_target(p[:, t].mean(axis=1), s, box)], axis=0)
+        tgt = np.min([_target(p[:, t[i]], s, box, extra) for i in range(4)]
+                     + [_target(p[:, t].mean(axis=1), s, box, extra)], axis=0)
         # a cube of leg a splits into tetrahedra with longest edge a sqrt(3)
         mark = np.nonzero(size > 1.05 * tgt * np.sqrt(3.0))[0]
         if mark.size == 0:
@@ -379,7 +383,8 @@ def cmd_check(a):
     """F_D/F_none for one case on other meshes (finer or wider) against a first one.
 
     ``--meshes scale:W,...``; with ``--table`` the first mesh's ratios are read from that
-    table (made on the default mesh, scale 1 and W = 60 mm) instead of recomputed.
+    table (made on the default mesh, scale 1 and W = 60 mm; read after the other meshes
+    are done) instead of recomputed.
     """
     t0 = time.time()
     depths = [float(x) for x in a.d.split(",")]
@@ -388,26 +393,32 @@ def cmd_check(a):
                module_commit=_commit(__file__), D=a.D, offset=a.offset, K=K_NODULE,
                depths_mm=depths, meshes=[])
     ratios = []
-    if a.table:
-        q = _table_ratio(a.table, a.D, a.offset, depths)
-        ratios.append(np.array(q, dtype=float))
-        res["meshes"].append(dict(scale=1.0, W_mm=60.0, source=a.table, ratio=q))
-        log(f"table {a.table}: ratio " + ", ".join(f"d={d:g}: {x:.5f}" for d, x in zip(depths, q)))
     for spec in a.meshes.split(","):
         scale, W = (float(x) for x in spec.split(":"))
         sizes = Sizes3D().scaled(scale)
-        layer = Layer3D(build_mesh3d(H, W, sizes), H)
+        extra = []
+        if a.local is not None:
+            # refine the ring under the contact and a box around this inclusion only
+            sizes = replace(sizes, ring=sizes.ring * a.local)
+            extra = [(inclusion_box([a.D], [a.offset]), Sizes3D().near * a.local)]
+        layer = Layer3D(build_mesh3d(H, W, sizes, extra=extra), H)
         mf = mesh_facts(layer)
-        log(f"mesh scale={scale} W={W}: {mf}")
+        log(f"mesh scale={scale} W={W} local={a.local} extra={extra}: {mf}")
         F0, i0 = _run_config(layer, 0, 0, "1", depths, log)
         F, i1 = _run_config(layer, a.D, a.offset, K_NODULE, depths, log)
         ratios.append(F / F0)
-        res["meshes"].append(dict(scale=scale, W_mm=W, sizes_mm=asdict(sizes), mesh=mf,
+        res["meshes"].append(dict(scale=scale, W_mm=W, sizes_mm=asdict(sizes),
+                                  local_refinement=a.local, extra_boxes=extra, mesh=mf,
                                   force_none_n=list(F0 * 1e-3), force_n=list(F * 1e-3),
                                   ratio=list(F / F0), runs=[i0, i1]))
         log("  ratio: " + ", ".join(f"d={d:g}: {q:.5f}" for d, q in zip(depths, F / F0)))
         with open(a.json, "w") as f:
             json.dump(res, f, indent=1)
+    if a.table:  # read at the end: the table may still be being written during the run
+        q = _table_ratio(a.table, a.D, a.offset, depths)
+        ratios.insert(0, np.array(q, dtype=float))
+        res["meshes"].insert(0, dict(scale=1.0, W_mm=60.0, source=a.table, ratio=q))
+        log(f"table {a.table}: ratio " + ", ".join(f"d={d:g}: {x:.5f}" for d, x in zip(depths, q)))
     res["ratio_change"] = [list(r - ratios[0]) for r in ratios[1:]]
     res["excess_rel_change"] = [list((r - 1) / (ratios[0] - 1) - 1) for r in ratios[1:]]
     res["seconds"] = round(time.time() - t0, 1)
@@ -458,6 +469,9 @@ def main(argv=None):
     c.add_argument("--d", default="1,5")
     c.add_argument("--meshes", default="0.8:60", help="comma list of scale:W")
     c.add_argument("--table", help="take the first mesh's ratios from this 3D table")
+    c.add_argument("--local", type=float, help=("instead of scaling everything, multiply "
+                                                "the ring size and the size in a box "
+                                                "around this inclusion by this factor"))
     c.add_argument("--json", required=True)
     c.set_defaults(fn=cmd_check)
     m = sub.add_parser("mesh", help="mesh facts only")
