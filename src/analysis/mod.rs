@@ -7,6 +7,7 @@ pub mod depth;
 pub mod experiment;
 pub mod figures;
 pub mod fitar;
+pub mod phantomfit;
 pub mod stats;
 pub mod sweep;
 pub mod timing;

@@ -15,6 +15,7 @@ mod faults;
 mod fitar;
 mod mock;
 mod netft;
+mod phantom;
 mod probe;
 mod replay;
 pub mod report;
@@ -290,6 +291,13 @@ pub enum Command {
         #[command(subcommand)]
         command: robot::RobotCommand,
     },
+    /// The phantom alone: its force and stiffness against depth, or a phantom fitted to
+    /// static-indentation recordings.
+    Phantom {
+        /// The phantom tool.
+        #[command(subcommand)]
+        command: phantom::PhantomCommand,
+    },
     /// Prints a shell completion script on stdout.
     Completions {
         /// The shell.
@@ -487,6 +495,7 @@ async fn dispatch(cli: Cli) -> i32 {
         }
         Command::Netft { command } => netft::netft(command, json).await,
         Command::Robot { command } => robot::robot(command, json).await,
+        Command::Phantom { command } => phantom::phantom(command, json),
         Command::Completions { shell } => shell::completions(shell),
         Command::Man { out } => shell::man(out.as_deref()),
     }
