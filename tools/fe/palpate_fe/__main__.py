@@ -43,7 +43,8 @@ def cmd_table(a):
     rows, facts = [], []
     for D, K in confs:
         F, info = curve(a.strain, a.h, D, K, depths, sizes=a.sizes)
-        rows += [cf.row("axisym", a.strain, a.h, D, K, 0, d, f) for d, f in zip(depths, F)]
+        rows += [cf.row("axisym", a.strain, a.h, D, K, 0, d, f) for d, f in zip(depths, F)
+                 if np.isfinite(f)]
         facts.append(info)
         print(f"{a.strain} h={a.h:g} D={D} K={K}: {info}", flush=True)
         cf.write_rows(a.out, rows)  # rewrite after each configuration (partial results)

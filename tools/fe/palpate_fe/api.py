@@ -32,7 +32,8 @@ def curve(strain, h, D, K, depths, sizes=None, scale=1.0, W=None, penalty=1.0e3,
         m.verbose = verbose
         F = m.run(depths, penalty_check=penalty_check)
         info.update(dofs=int(m.ndofs), newton_iterations=int(m.newton_iters),
-                    penalty_kpa_per_mm=penalty)
+                    penalty_kpa_per_mm=penalty, max_depth=m.max_depth,
+                    stalled_steps=int(m.stalled), worst_stalled_residual=m.worst_residual)
         if penalty_check:
             info["penalty_checked"] = list(map(float, m.checked))
     else:

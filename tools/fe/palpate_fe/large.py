@@ -45,7 +45,7 @@ class LargeStrain:
 
     def __init__(self, mesh, h, D=0.0, K=1.0, R=R_SPHERE, E=1.0, penalty=1.0e3,
                  contact_reach=3.0, curvature=0.0):
-        self.curvature = curvature  # 1: full contact tangent, 0: normal part only
+        self.curvature = curvature  # 1: full contact tangent, 0: its normal part only (default)
         self.R = R
         self.penalty = penalty * E  # contact stiffness per area (kPa/mm for E in kPa)
         L = Layer(mesh, h)
@@ -68,7 +68,12 @@ class LargeStrain:
         self.ndofs = L.free.size
         self.nelem = mesh.t.shape[1]
         self.newton_iters = 0
+        self.stalled = 0
+        self.worst_residual = 0.0
         self.verbose = False
+        # None: the penalty acts on every node with g < 0 (the default, used for the
+        # tables); a boolean array: a fixed active set (``solve_depth_active_set``)
+        self.active = None
 
     # -- assembly --------------------------------------------------------------
     def _fields(self, U):
@@ -104,8 +109,16 @@ class LargeStrain:
                 C[a][b] = c
         return dict(F=F, F33=F33, G=G, J=J, pJ=pJ, mu=mu, C=np.array(C))
 
+    def gaps(self, U, d):
+        """Signed gap g_i = |x_i - c| - R of each candidate node to the sphere."""
+        yr = self.cX + U[self.cr]
+        yz = U[self.cz] - (self.R - d)
+        return np.hypot(yr, yz) - self.R
+
     def _contact(self, U, d, tangent):
-        """Penalty contact residual (nu,), optional tangent (3 blocks) and force."""
+        """Penalty contact residual (nu,), optional tangent and force, for the nodes of
+        the current active set (springs act on them whatever the sign of the gap; the
+        active-set loop in ``solve_depth`` makes the set consistent)."""
         L = self.layer
         x = self.cX + U[self.cr]
         z = U[self.cz]
@@ -113,7 +126,7 @@ class LargeStrain:
         yr, yz = x, z - cz
         dist = np.hypot(yr, yz)
         g = dist - self.R
-        act = g < 0
+        act = (g < 0) if self.active is None else self.active
         res = np.zeros(L.nu)
         k = self.penalty * self.cw
         nr, nz = yr / dist, yz / dist
@@ -190,8 +203,11 @@ class LargeStrain:
         return (M + Kc).tocsc(), r, force
 
     # -- solution --------------------------------------------------------------
-    def solve_depth(self, d, U0, max_iter=40, tol=1e-5, rtol=1e-6):
-        """Newton at depth d from U0; returns (U, force) or raises RuntimeError."""
+    def _newton(self, d, U0, max_iter=40, tol=1e-5, rtol=1e-6, stall_after=15, stall_rtol=1e-4):
+        """Newton at depth d.  Converged when the last step is below tol (relative to
+        max(1, d) mm) and the free residual below rtol x max(1, F); after ``stall_after``
+        iterations a residual below stall_rtol x max(1, F) is accepted (the penalty's
+        switching of nodes at the contact edge can stall the last digits)."""
         free = self.layer.free
         U = U0.copy()
         for it in range(max_iter):
@@ -214,20 +230,32 @@ class LargeStrain:
             self.newton_iters += 1
             step = alpha * np.max(np.abs(du[:self.layer.nu]))
             if self.verbose:
-                print(f"    d={d:.4f} it={it} |r|={rtn:.3e} alpha={alpha:g} step={step:.3e} F={force:.6g}",
-                      flush=True)
-            if step < tol * max(1.0, d) and rtn < rtol * max(1.0, force) or rtn < 1e-10:
+                print(f"    d={d:.4f} it={it} |r|={rtn:.3e} alpha={alpha:g} step={step:.3e} "
+                      f"F={force:.6g}", flush=True)
+            if (step < tol * max(1.0, d) and rtn < rtol * max(1.0, force)) or rtn < 1e-11:
+                return U, force
+            if it >= stall_after and rtn < stall_rtol * max(1.0, force):
+                self.stalled += 1
+                self.worst_residual = max(self.worst_residual, rtn / max(1.0, force))
                 return U, force
         raise RuntimeError(f"Newton did not converge at d = {d} (|r| = {rtn:.3e})")
 
-    def run(self, depths, step=0.25, min_step=0.25 / 64, penalty_check=None):
+    def solve_depth(self, d, U0):
+        """Newton at depth d from U0; returns (U, force) or raises RuntimeError."""
+        return self._newton(d, U0)
+
+    def run(self, depths, step=0.25, min_step=0.25 / 16, penalty_check=None):
         """Forces (mN) at increasing depths, stepping d by at most ``step``.
+
+        If Newton fails even with the smallest step, the remaining depths are NaN and
+        ``self.max_depth`` is the last converged depth.
 
         With ``penalty_check`` = f, each tabulated depth is also re-solved (from the
         converged state, without affecting the continuation) with the penalty times f;
         those forces are left in ``self.checked``."""
         out = []
         self.checked = []
+        self.max_depth = 0.0
         U = np.zeros_like(self.U)
         Uprev, dprev = U.copy(), 0.0
         dcur = 0.0
@@ -244,17 +272,21 @@ class LargeStrain:
                 except (RuntimeError, FloatingPointError):
                     h /= 2
                     if h < min_step:
-                        raise
+                        break
                     continue
                 Uprev, dprev = U, dcur
                 U, dcur = Un, dn
                 h = min(step, 2 * h)
+            if dcur < dt - 1e-12:
+                out += [np.nan] * (len(depths) - len(out))
+                break
+            self.max_depth = dt
             out.append(force)
             if penalty_check:
                 eps = self.penalty
                 self.penalty = eps * penalty_check
                 try:
-                    self.checked.append(self.solve_depth(dt, U, max_iter=60)[1])
+                    self.checked.append(self.solve_depth(dt, U)[1])
                 finally:
                     self.penalty = eps
         self.U = U
