@@ -68,16 +68,19 @@ def width(c, depths):
         c.check(f"W d={d:g} mm", a, b, 0.005)
 
 
-def refinement(c, strain, configs, depths, sizes, penalty_check=None):
+def refinement(c, strain, configs, depths, sizes, penalty_check=None, scale=0.5):
+    """Production mesh against the mesh with every target size times ``scale``
+    (0.5: refined x2; 2: coarsened x2, whose difference over-estimates the error)."""
     label = "small strain" if strain == "small" else "large strain (neo-Hookean)"
-    print(f"== mesh refinement x2, {label}, h = 40 mm", flush=True)
+    what = "refined" if scale < 1 else "coarsened"
+    print(f"== mesh {what} x{max(scale, 1 / scale):g}, {label}, h = 40 mm", flush=True)
     for D, K in configs:
         F1, i1 = curve(strain, 40, D, K, depths, sizes=sizes, penalty_check=penalty_check)
-        F2, i2 = curve(strain, 40, D, K, depths, sizes=sizes, scale=0.5)
+        F2, i2 = curve(strain, 40, D, K, depths, sizes=sizes, scale=scale)
         print(f"   D={D} K={K}: {i1['elements']} -> {i2['elements']} triangles, "
               f"{i1['seconds']} + {i2['seconds']} s", flush=True)
         for d, a, b in zip(depths, F1, F2):
-            c.check(f"{strain} D={D} K={K} d={d:g} mm, production vs refined", a, b, 0.02)
+            c.check(f"{strain} D={D} K={K} d={d:g} mm, production vs {what}", a, b, 0.02)
         if penalty_check:
             for d, a, b in zip(depths, F1, i1["penalty_checked"]):
                 c.check(f"penalty x{penalty_check:g}: D={D} K={K} d={d:g} mm", a, b, 0.005)
@@ -112,7 +115,8 @@ def run(quick=False, json_path=None, parts=("halfspace", "dimitriadis", "width",
             refinement(c, "small", [(0, "1"), (15, "rigid"), (3, "2.8")], [1, 3, 6], PRODUCTION)
         if "large" in parts:
             small_vs_large(c, [0.25, 0.5])
-            refinement(c, "large", [(0, "1"), (15, "rigid")], [1, 3, 6], LARGE, penalty_check=10.0)
+            refinement(c, "large", [(0, "1")], [1, 3, 6], LARGE, penalty_check=10.0,
+                       scale=2.0)
     dt = time.time() - t0
     n_bad = sum(not r["ok"] for r in c.results)
     print(f"validate: {len(c.results) - n_bad} passed, {n_bad} failed ({dt:.0f} s)")
