@@ -7,6 +7,14 @@ use mock_hw::phantom::{
     SLS_RELAXATION_TIME_S, Viscoelastic,
 };
 
+/// These tests pin the closed-form surrogate law (`contact = "surrogate"`, `docs/physics.md`
+/// §2.2–§3); the finite-element law is held to its tables in `phantom_fe.rs`.
+fn surrogate_phantom(
+    config: mock_hw::phantom::PhantomConfig,
+) -> Result<mock_hw::phantom::Phantom, mock_hw::phantom::PhantomConfigError> {
+    mock_hw::phantom::Phantom::new(config.surrogate())
+}
+
 /// The relaxing material (the nherzig SLS), for the tests of the hereditary law.
 fn tissue() -> PhantomConfig {
     Material::Tissue.phantom_config()
@@ -52,7 +60,7 @@ fn hertz_table_values_in_purely_elastic_mode() {
         ),
     ];
     for (e_kpa, rows) in table {
-        let mut p = Phantom::new(hertz_config(e_kpa)).expect("valid");
+        let mut p = surrogate_phantom(hertz_config(e_kpa)).expect("valid");
         for (d, expected) in rows {
             let f = p.step(0.0, at(d)).fz_n;
             // 1 % or half a unit of the table's last digit.
@@ -66,7 +74,7 @@ fn hertz_table_values_in_purely_elastic_mode() {
     }
     // Hertz at ν = 0.5 in closed form, E = 20 kPa, R = 4 mm, d = 1 mm:
     // 16/9·E·√R·d^{3/2} = 16/9 · 0.02 N/mm² · 2 mm^{1/2} · 1 mm^{3/2} = 0.0711 N.
-    let p = Phantom::new(hertz_config(20.0)).expect("valid");
+    let p = surrogate_phantom(hertz_config(20.0)).expect("valid");
     assert!(close(
         p.elastic_force_n(at(1.0)),
         16.0 / 9.0 * 0.02 * 2.0,
@@ -92,8 +100,8 @@ fn default_background_is_soft_ecoflex_and_00_30_is_a_linear_alternative() {
         let soft_c = preset.phantom(Material::Tissue);
         let mut stiff_c = soft_c.clone();
         stiff_c.block.modulus_kpa = ECOFLEX_00_30_MODULUS_KPA;
-        let mut soft = Phantom::new(soft_c).expect("valid");
-        let mut hard = Phantom::new(stiff_c).expect("valid");
+        let mut soft = surrogate_phantom(soft_c).expect("valid");
+        let mut hard = surrogate_phantom(stiff_c).expect("valid");
         for i in 0..=200 {
             let t = f64::from(i) * 1e-3;
             let probe = ProbePosition {
@@ -124,7 +132,7 @@ fn default_law_reduces_to_hertz_at_small_depth() {
         cfg.indenter.radius_mm,
         cfg.block.poisson_ratio,
     );
-    let mut p = Phantom::new(cfg).expect("valid");
+    let mut p = surrogate_phantom(cfg).expect("valid");
     let mut excess = Vec::new();
     for d in [1e-4, 1e-2] {
         let f = p.step(0.0, at(d)).fz_n;
@@ -144,7 +152,7 @@ fn deep_branch_exponent_goes_from_three_halves_to_two() {
     let mut c = hertz_config(50.0);
     c.block.deep_crossover_radii = 1.0;
     c.block.thickness_mm = 1e4;
-    let p = Phantom::new(c).expect("valid");
+    let p = surrogate_phantom(c).expect("valid");
     let exponent = |d: f64| {
         let h = 1e-4 * d;
         ((p.elastic_force_n(at(d + h))).ln() - (p.elastic_force_n(at(d - h))).ln())
@@ -174,7 +182,11 @@ fn base_condition_orders_bonded_unbonded_half_space() {
         let mut c = PhantomConfig::default().elastic();
         c.block.thickness_mm = 20.0;
         c.block.base = base;
-        forces.push(Phantom::new(c).expect("valid").elastic_force_n(at(5.0)));
+        forces.push(
+            surrogate_phantom(c)
+                .expect("valid")
+                .elastic_force_n(at(5.0)),
+        );
     }
     assert!(forces[0] > forces[1] && forces[1] > forces[2], "{forces:?}");
     // Dimitriadis bonded polynomial at χ = √(4·5)/20.
@@ -205,7 +217,7 @@ fn ramp_hold(
 
 #[test]
 fn held_indentation_relaxes_by_the_sls_fraction_with_tau() {
-    let mut p = Phantom::new(tissue()).expect("valid");
+    let mut p = surrogate_phantom(tissue()).expect("valid");
     let trace = ramp_hold(&mut p, 5.0, 500.0, 40.0, 1000.0); // 10 ms ramp ≈ a step
     let peak = trace.iter().map(|s| s.1).fold(0.0, f64::max);
     let last = trace.last().map_or(0.0, |s| s.1);
@@ -230,8 +242,8 @@ fn held_indentation_relaxes_by_the_sls_fraction_with_tau() {
 
 #[test]
 fn fast_loading_reads_stiffer_than_slow_loading() {
-    let mut fast = Phantom::new(tissue()).expect("valid");
-    let mut slow = Phantom::new(tissue()).expect("valid");
+    let mut fast = surrogate_phantom(tissue()).expect("valid");
+    let mut slow = surrogate_phantom(tissue()).expect("valid");
     let f_fast = ramp_hold(&mut fast, 5.0, 50.0, 0.0, 1000.0)
         .last()
         .map_or(0.0, |s| s.1);
@@ -251,7 +263,7 @@ fn constant_speed_ramp_matches_lee_radok_quadrature() {
     c.viscoelastic = Viscoelastic::TISSUE;
     let (g, tau) = (SLS_RELAXATION_FRACTION, SLS_RELAXATION_TIME_S);
     let v = 1.0; // mm/s, 5 s ramp
-    let mut p = Phantom::new(c).expect("valid");
+    let mut p = surrogate_phantom(c).expect("valid");
     let trace = ramp_hold(&mut p, 5.0, v, 0.0, 100.0); // coarse 10 ms steps
     let t_end = 5.0;
     let n = 200_000;
@@ -273,7 +285,7 @@ fn constant_speed_ramp_matches_lee_radok_quadrature() {
 #[test]
 fn sample_rate_does_not_change_the_force() {
     let run = |rate: f64| {
-        let mut p = Phantom::new(Preset::Nodule6.phantom(Material::Tissue)).expect("valid");
+        let mut p = surrogate_phantom(Preset::Nodule6.phantom(Material::Tissue)).expect("valid");
         let n = (3.0 * rate) as usize;
         let mut last = ContactWrench::default();
         for i in 0..=n {
@@ -299,7 +311,7 @@ fn sample_rate_does_not_change_the_force() {
 
 #[test]
 fn retraction_loses_contact_and_the_dent_recovers() {
-    let mut p = Phantom::new(tissue()).expect("valid");
+    let mut p = surrogate_phantom(tissue()).expect("valid");
     let rate = 1000.0;
     let mut t = 0.0;
     let mut forces = Vec::new();
@@ -346,7 +358,7 @@ fn retraction_loses_contact_and_the_dent_recovers() {
 
 #[test]
 fn slow_retraction_keeps_contact() {
-    let mut p = Phantom::new(tissue()).expect("valid");
+    let mut p = surrogate_phantom(tissue()).expect("valid");
     // Quasi-static (0.01 mm/s after a long hold): the force follows the relaxed curve.
     let mut t = 0.0;
     while t < 30.0 {
@@ -364,7 +376,7 @@ fn slow_retraction_keeps_contact() {
 
 #[test]
 fn lateral_force_sticks_then_slips() {
-    let mut p = Phantom::new(PhantomConfig::default().elastic()).expect("valid");
+    let mut p = surrogate_phantom(PhantomConfig::default().elastic()).expect("valid");
     let f0 = p.step(0.0, at(5.0));
     assert!(f0.fx_n.abs() < 1e-12 && f0.fy_n.abs() < 1e-12);
     // Stick: a 0.1 mm move gives −k_t·0.1 with k_t = 8·G·a/(2−ν), G = E/3 at ν = 0.5.
@@ -421,7 +433,7 @@ fn lateral_force_sticks_then_slips() {
 fn lateral_oscillation_over_a_small_nodule_modulates_the_normal_force() {
     // ±1 mm at 1.8 Hz around the nodule centre, elastic so that only geometry matters.
     let modulation = |preset: Preset| {
-        let p = Phantom::new(preset.phantom_config().elastic()).expect("valid");
+        let p = surrogate_phantom(preset.phantom_config().elastic()).expect("valid");
         let f_centre = p.elastic_force_n(at(5.0));
         let f_edge = p.elastic_force_n(ProbePosition {
             x_mm: 1.0,
@@ -440,8 +452,8 @@ fn lateral_oscillation_over_a_small_nodule_modulates_the_normal_force() {
 
 #[test]
 fn nodule_effect_fades_with_lateral_offset() {
-    let p = Phantom::new(Preset::Nodule9.phantom_config()).expect("valid");
-    let plain = Phantom::new(Preset::None.phantom_config()).expect("valid");
+    let p = surrogate_phantom(Preset::Nodule9.phantom_config()).expect("valid");
+    let plain = surrogate_phantom(Preset::None.phantom_config()).expect("valid");
     let f = |x: f64| {
         p.elastic_force_n(ProbePosition {
             x_mm: x,
@@ -465,7 +477,7 @@ fn nodule_effect_fades_with_lateral_offset() {
 
 #[test]
 fn time_that_does_not_advance_freezes_history() {
-    let mut p = Phantom::new(tissue()).expect("valid");
+    let mut p = surrogate_phantom(tissue()).expect("valid");
     p.step(0.0, at(5.0));
     let a = p.step(5.0, at(5.0)).fz_n;
     for t in [4.0, 5.0, f64::NAN, f64::NEG_INFINITY] {
@@ -476,7 +488,7 @@ fn time_that_does_not_advance_freezes_history() {
 
 #[test]
 fn non_finite_positions_mean_no_contact() {
-    let mut p = Phantom::new(Preset::Nodule3.phantom_config()).expect("valid");
+    let mut p = surrogate_phantom(Preset::Nodule3.phantom_config()).expect("valid");
     for probe in [
         ProbePosition {
             x_mm: f64::NAN,
@@ -516,7 +528,7 @@ fn non_finite_positions_mean_no_contact() {
 fn config_errors_name_the_field() {
     let mut c = PhantomConfig::default();
     c.block.modulus_kpa = f64::NAN;
-    let err = Phantom::new(c).expect_err("NaN modulus");
+    let err = surrogate_phantom(c).expect_err("NaN modulus");
     assert!(
         matches!(&err, PhantomConfigError::OutOfRange { field, .. } if field == "block.modulus_kpa")
     );
@@ -524,7 +536,7 @@ fn config_errors_name_the_field() {
 
     let mut c = Preset::Nodule15.phantom_config();
     c.inclusions[0].modulus_ratio = 0.5;
-    let err = Phantom::new(c).expect_err("soft nodule");
+    let err = surrogate_phantom(c).expect_err("soft nodule");
     assert!(
         err.to_string().contains("inclusions[0].modulus_ratio"),
         "{err}"
@@ -533,7 +545,7 @@ fn config_errors_name_the_field() {
     let mut c = Preset::Nodule15.phantom_config();
     c.block.thickness_mm = 18.0;
     assert!(matches!(
-        Phantom::new(c),
+        surrogate_phantom(c),
         Err(PhantomConfigError::InclusionBelowBase { index: 0, .. })
     ));
 
@@ -542,7 +554,7 @@ fn config_errors_name_the_field() {
         ..PhantomConfig::default()
     };
     assert!(matches!(
-        Phantom::new(c),
+        surrogate_phantom(c),
         Err(PhantomConfigError::TooManyInclusions { count: 9, max: 8 })
     ));
 
@@ -550,19 +562,19 @@ fn config_errors_name_the_field() {
         viscoelastic: Viscoelastic::single(1.0, 1.0),
         ..PhantomConfig::default()
     };
-    assert!(Phantom::new(c).is_err());
+    assert!(surrogate_phantom(c).is_err());
     // Arms each in range but relaxing more than 99 % together.
     let mut c = PhantomConfig::default();
     c.viscoelastic.terms[0].fraction = 0.5;
     c.viscoelastic.terms[1].fraction = 0.5;
     assert!(matches!(
-        Phantom::new(c),
+        surrogate_phantom(c),
         Err(PhantomConfigError::OutOfRange { ref field, .. }) if field == "viscoelastic.relaxation_fraction"
     ));
     let mut c = PhantomConfig::default();
     c.viscoelastic.terms[2].time_s = 0.0;
     assert!(matches!(
-        Phantom::new(c),
+        surrogate_phantom(c),
         Err(PhantomConfigError::OutOfRange { ref field, .. }) if field == "viscoelastic.terms[2].time_s"
     ));
 }
@@ -603,7 +615,7 @@ fn presets_parse_display_and_reject_unknown_names() {
 
 #[test]
 fn geometry_places_the_surface_on_top_of_the_block() {
-    let p = Phantom::new(PhantomConfig::default()).expect("valid");
+    let p = surrogate_phantom(PhantomConfig::default()).expect("valid");
     let g = p.geometry();
     assert!(close(g.surface_z_mm, p.config().block.thickness_mm, 0.0));
     assert!(close(p.surface_z_mm(), g.surface_z_mm, 0.0));

@@ -14,6 +14,14 @@
 
 use mock_hw::phantom::{BaseCondition, Inclusion, Phantom, PhantomConfig, ProbePosition};
 
+/// These tests pin the closed-form surrogate law (`contact = "surrogate"`, `docs/physics.md`
+/// §2.2–§3); the finite-element law is held to its tables in `phantom_fe.rs`.
+fn surrogate_phantom(
+    config: mock_hw::phantom::PhantomConfig,
+) -> Result<mock_hw::phantom::Phantom, mock_hw::phantom::PhantomConfigError> {
+    mock_hw::phantom::Phantom::new(config.surrogate())
+}
+
 const R_MM: f64 = 4.0;
 const TOP_MM: f64 = 5.0;
 
@@ -37,7 +45,7 @@ fn half_space() -> PhantomConfig {
 
 /// The surrogate's force ratio over a 1 m nodule, K = 10⁴, top 5 mm deep, on its axis.
 fn surrogate_ratio(depth_mm: f64) -> f64 {
-    let plain = Phantom::new(half_space()).expect("valid");
+    let plain = surrogate_phantom(half_space()).expect("valid");
     let mut c = half_space();
     c.inclusions.push(Inclusion {
         diameter_mm: 1000.0,
@@ -46,7 +54,7 @@ fn surrogate_ratio(depth_mm: f64) -> f64 {
         y_mm: 0.0,
         modulus_ratio: 1e4,
     });
-    let with = Phantom::new(c).expect("valid");
+    let with = surrogate_phantom(c).expect("valid");
     let probe = ProbePosition {
         x_mm: 0.0,
         y_mm: 0.0,

@@ -7,6 +7,14 @@ use mock_hw::phantom::{
 };
 use proptest::prelude::*;
 
+/// These tests pin the closed-form surrogate law (`contact = "surrogate"`, `docs/physics.md`
+/// §2.2–§3); the finite-element law is held to its tables in `phantom_fe.rs`.
+fn surrogate_phantom(
+    config: mock_hw::phantom::PhantomConfig,
+) -> Result<mock_hw::phantom::Phantom, mock_hw::phantom::PhantomConfigError> {
+    mock_hw::phantom::Phantom::new(config.surrogate())
+}
+
 fn config() -> ProptestConfig {
     let env = std::env::var("PROPTEST_CASES")
         .ok()
@@ -124,7 +132,7 @@ proptest! {
         steps in prop::collection::vec((prop_oneof![0.0..0.01f64, finite()], finite(), finite(), finite()), 1..40),
     ) {
         let mu = cfg.friction.coefficient;
-        let mut p = Phantom::new(cfg).expect("strategy builds valid configs");
+        let mut p = surrogate_phantom(cfg).expect("strategy builds valid configs");
         let mut t = 0.0;
         for (dt, x, y, d) in steps {
             t += dt;
@@ -144,8 +152,8 @@ proptest! {
         d1 in 0.0..30.0f64, extra in 1e-6..10.0f64,
     ) {
         let d2 = d1 + extra;
-        let mut a = Phantom::new(cfg.clone()).expect("valid");
-        let mut b = Phantom::new(cfg).expect("valid");
+        let mut a = surrogate_phantom(cfg.clone()).expect("valid");
+        let mut b = surrogate_phantom(cfg).expect("valid");
         // Step response from rest (same history), and the relaxed (quasi-static) law.
         let fa = a.step(0.0, probe_at(x, y, d1)).fz_n;
         let fb = b.step(0.0, probe_at(x, y, d2)).fz_n;
@@ -158,8 +166,8 @@ proptest! {
         d1 in 1.0..14.0f64, grow in 0.01..6.0f64, top in 0.0..10.0f64, k in 1.5..20.0f64,
         depth in 0.1..8.0f64, x in -6.0..6.0f64, y in -6.0..6.0f64,
     ) {
-        let small = Phantom::new(nodule_config(d1, top, k)).expect("valid");
-        let big = Phantom::new(nodule_config(d1 + grow, top, k)).expect("valid");
+        let small = surrogate_phantom(nodule_config(d1, top, k)).expect("valid");
+        let big = surrogate_phantom(nodule_config(d1 + grow, top, k)).expect("valid");
         let probe = probe_at(x, y, depth);
         let (fs, fb) = (small.elastic_force_n(probe), big.elastic_force_n(probe));
         prop_assert!(fb >= fs, "d = {d1}: {fs} vs d = {}: {fb}", d1 + grow);
@@ -174,8 +182,8 @@ proptest! {
         diameter in 1.0..15.0f64, top in 0.0..10.0f64, deeper in 0.01..10.0f64, k in 1.5..20.0f64,
         depth in 0.1..8.0f64, x in -6.0..6.0f64,
     ) {
-        let shallow = Phantom::new(nodule_config(diameter, top, k)).expect("valid");
-        let deep = Phantom::new(nodule_config(diameter, top + deeper, k)).expect("valid");
+        let shallow = surrogate_phantom(nodule_config(diameter, top, k)).expect("valid");
+        let deep = surrogate_phantom(nodule_config(diameter, top + deeper, k)).expect("valid");
         let probe = probe_at(x, 0.0, depth);
         let (fs, fd) = (shallow.elastic_force_n(probe), deep.elastic_force_n(probe));
         prop_assert!(fs >= fd, "{fs} vs {fd}");
@@ -189,9 +197,9 @@ proptest! {
         diameter in 1.0..15.0f64, top in 0.0..10.0f64, k in 1.01..20.0f64, more in 0.01..10.0f64,
         depth in 0.1..8.0f64, x in -6.0..6.0f64,
     ) {
-        let soft = Phantom::new(nodule_config(diameter, top, k)).expect("valid");
-        let hard = Phantom::new(nodule_config(diameter, top, k + more)).expect("valid");
-        let plain = Phantom::new(PhantomConfig::default()).expect("valid");
+        let soft = surrogate_phantom(nodule_config(diameter, top, k)).expect("valid");
+        let hard = surrogate_phantom(nodule_config(diameter, top, k + more)).expect("valid");
+        let plain = surrogate_phantom(PhantomConfig::default()).expect("valid");
         let probe = probe_at(x, 0.0, depth);
         let (fp, fs, fh) = (plain.elastic_force_n(probe), soft.elastic_force_n(probe), hard.elastic_force_n(probe));
         prop_assert!(fh >= fs && fs >= fp, "{fp} {fs} {fh}");
@@ -206,7 +214,7 @@ proptest! {
         depth in 0.1..8.0f64, r1 in 0.0..20.0f64, further in 0.01..10.0f64,
         angle in 0.0..std::f64::consts::TAU,
     ) {
-        let ph = Phantom::new(p.phantom_config()).expect("valid");
+        let ph = surrogate_phantom(p.phantom_config()).expect("valid");
         let (c, s) = (angle.cos(), angle.sin());
         let r2 = r1 + further;
         let f1 = ph.elastic_force_n(probe_at(r1 * c, r1 * s, depth));
@@ -219,7 +227,7 @@ proptest! {
         cfg in any_config(), x in -20.0..20.0f64, y in -20.0..20.0f64, d in -1.0..30.0f64,
         dx in -1e-6..1e-6f64, dy in -1e-6..1e-6f64, dd in -1e-6..1e-6f64,
     ) {
-        let p = Phantom::new(cfg).expect("valid");
+        let p = surrogate_phantom(cfg).expect("valid");
         let f0 = p.elastic_force_n(probe_at(x, y, d));
         let f1 = p.elastic_force_n(probe_at(x + dx, y + dy, d + dd));
         // Slope bound: the stiffest branch is bottoming out on the base at 1000 N/mm.
@@ -234,7 +242,7 @@ proptest! {
     ) {
         // Σ f_k/τ_k: how fast the relaxing arms can move the force.
         let rate_per_s: f64 = cfg.viscoelastic.terms.iter().map(|a| a.fraction / a.time_s).sum();
-        let mut p = Phantom::new(cfg).expect("valid");
+        let mut p = surrogate_phantom(cfg).expect("valid");
         let mut t = 0.0;
         let mut max_elastic: f64 = 0.0;
         let mut last = probe_at(0.0, 0.0, 0.0);
@@ -256,7 +264,7 @@ proptest! {
         material in prop::sample::select(vec![Material::Tissue, Material::Silicone]),
     ) {
         // The relaxing materials: one arm (tissue) and three (silicone).
-        let mut ph = Phantom::new(p.phantom(material)).expect("valid");
+        let mut ph = surrogate_phantom(p.phantom(material)).expect("valid");
         let ramp_s = depth / speed;
         let rate = 100.0;
         let mut prev = f64::INFINITY;
@@ -287,7 +295,7 @@ proptest! {
         p in preset(), depth in 0.5..8.0f64, v1 in 0.1..50.0f64, ratio in 1.1..20.0f64,
     ) {
         let end_force = |speed: f64| {
-            let mut ph = Phantom::new(p.phantom(Material::Tissue)).expect("valid");
+            let mut ph = surrogate_phantom(p.phantom(Material::Tissue)).expect("valid");
             let ramp_s = depth / speed;
             let n = 200usize;
             let mut f = 0.0;

@@ -22,7 +22,8 @@ use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
 use controller::Mode;
 use mock_hw::netft::{FaultOptions as NetftFaults, NetFtBox, NetFtOptions};
 use mock_hw::phantom::{
-    Material, NoduleMaterial, Phantom, PhantomConfig, PhantomConfigError, Preset, Viscoelastic,
+    ContactModel, Material, MovingContact, NoduleMaterial, Phantom, PhantomConfig,
+    PhantomConfigError, Preset, Viscoelastic,
 };
 use mock_hw::robot::{FaultKnobs, Output as RobotOutput, RobotConfig, RobotModel};
 use serde::{Deserialize, Serialize};
@@ -106,6 +107,11 @@ pub struct WorldConfig {
     pub thickness_mm: Option<f64>,
     /// Where on the phantom the probe palpates (`phantom.site`).
     pub site: SitePlacement,
+    /// The elastic contact law, if not the phantom's own (`phantom.contact`).
+    pub contact: Option<ContactModel>,
+    /// How the relaxation sees the moving contact, if not the phantom's own
+    /// (`phantom.moving_contact`).
+    pub moving_contact: Option<MovingContact>,
     /// The cell: site, box, floor. Applied to the session, the adapter and the robot model.
     pub geometry: CellGeometry,
     /// True height of the phantom's surface minus the nominal one, millimetres (the controller must
@@ -148,6 +154,8 @@ impl Default for WorldConfig {
             relaxation: None,
             thickness_mm: None,
             site: SitePlacement::DEFAULT,
+            contact: None,
+            moving_contact: None,
             geometry: CellGeometry::default(),
             surface_offset_mm: 0.0,
             session: SessionConfig::default(),
@@ -178,7 +186,8 @@ impl WorldConfig {
 
     /// The phantom this world presses into, in the phantom frame whose origin is the palpated
     /// point: `phantom` if set, else the preset in the material; then the `phantom.*` overrides
-    /// that are set (nodule material, modulus, relaxation, thickness), and every inclusion moved
+    /// that are set (nodule material, modulus, relaxation, thickness, contact law, moving
+    /// contact), and every inclusion moved
     /// by the site offset ([`WorldConfig::site_offset_xy_mm`]).
     #[must_use]
     pub fn phantom_config(&self) -> PhantomConfig {
@@ -204,6 +213,12 @@ impl WorldConfig {
         }
         if let Some(thickness_mm) = self.thickness_mm {
             c.block.thickness_mm = thickness_mm;
+        }
+        if let Some(contact) = self.contact {
+            c.contact = contact;
+        }
+        if let Some(moving_contact) = self.moving_contact {
+            c.moving_contact = moving_contact;
         }
         let [ox, oy] = self.site_offset_xy_mm();
         for inc in &mut c.inclusions {

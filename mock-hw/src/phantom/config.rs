@@ -321,6 +321,36 @@ impl Inclusion {
     pub const PAPER_TOP_DEPTH_MM: f64 = 5.0;
 }
 
+/// Which elastic contact law the phantom follows (`docs/physics.md` §2.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactModel {
+    /// The finite-element reference tables of `tools/fe/`, large strain on the axis and small
+    /// strain for the lateral decay (the default). Holds for an incompressible layer 20–40 mm
+    /// thick, bonded, under the 4 mm sphere, with nodules of up to 15 mm whose tops lie 5 mm
+    /// deep; any other phantom is refused with the field that lies outside.
+    #[default]
+    Fe,
+    /// The same tables, small strain throughout.
+    FeSmallStrain,
+    /// The closed-form surrogate (`docs/physics.md` §2.2–§3): any geometry, with the errors
+    /// against the reference stated there.
+    Surrogate,
+}
+
+/// How the relaxation sees a contact that moves sideways (`docs/physics.md` §4.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MovingContact {
+    /// The whole contact shares one history, as if the probe never moved sideways (the default):
+    /// the most relaxation a moving probe can see.
+    #[default]
+    SharedHistory,
+    /// Each material point under the contact, along x, keeps its own history: the sinusoid
+    /// brings fresh material under the indenter.
+    LocalHistory,
+}
+
 /// Everything that defines one phantom. `PhantomConfig::default()` is the default material's
 /// block (`silicone`) without inclusions; `crate::phantom::Material::phantom_config` gives the others.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -335,6 +365,12 @@ pub struct PhantomConfig {
     pub friction: Friction,
     /// Embedded nodules, at most [`MAX_INCLUSIONS`].
     pub inclusions: Vec<Inclusion>,
+    /// The elastic contact law (absent in a serialised config: [`ContactModel::Fe`]).
+    #[serde(default)]
+    pub contact: ContactModel,
+    /// How the relaxation sees a moving contact (absent: [`MovingContact::SharedHistory`]).
+    #[serde(default)]
+    pub moving_contact: MovingContact,
 }
 
 /// The geometry the world needs to place the phantom.
@@ -383,6 +419,29 @@ pub enum PhantomConfigError {
         count: usize,
         /// Supported maximum.
         max: usize,
+    },
+    /// The finite-element law was asked for a phantom its tables do not cover.
+    #[error(
+        "{field} = {value} is outside the finite-element tables ({table}); set contact = \"surrogate\" for the closed-form law"
+    )]
+    OutsideFeTable {
+        /// Dotted path of the field.
+        field: String,
+        /// The rejected value.
+        value: f64,
+        /// What the tables hold.
+        table: &'static str,
+    },
+    /// The finite-element law holds for a layer bonded to its base only.
+    #[error(
+        "block.base: the finite-element tables are for a bonded base; set contact = \"surrogate\" for the closed-form law"
+    )]
+    FeTableBase,
+    /// The embedded finite-element tables lack a curve the law needs.
+    #[error("the finite-element tables: {what}")]
+    FeTableMissing {
+        /// What is missing.
+        what: String,
     },
     /// An inclusion reaches below the base of the block.
     #[error(
@@ -482,7 +541,7 @@ impl PhantomConfig {
                 1e4,
             )?;
             let bottom_depth_mm = inc.top_depth_mm + inc.diameter_mm;
-            if bottom_depth_mm >= b.thickness_mm {
+            if bottom_depth_mm > b.thickness_mm {
                 return Err(PhantomConfigError::InclusionBelowBase {
                     index,
                     bottom_depth_mm,
@@ -507,6 +566,13 @@ impl PhantomConfig {
     #[must_use]
     pub fn surface_z_mm(&self) -> f64 {
         self.block.thickness_mm
+    }
+
+    /// The same phantom on the closed-form surrogate law ([`ContactModel::Surrogate`]).
+    #[must_use]
+    pub fn surrogate(mut self) -> Self {
+        self.contact = ContactModel::Surrogate;
+        self
     }
 
     /// The same phantom without relaxation (purely elastic mode).

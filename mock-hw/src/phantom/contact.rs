@@ -2,7 +2,8 @@
 //! spherical indenter at a given position, with the deep-indentation transition, the
 //! finite-thickness correction and the inclusion surrogate. Equations: `docs/physics.md` §2–§3.
 
-use super::config::{BaseCondition, Inclusion, PhantomConfig};
+use super::config::{BaseCondition, ContactModel, Inclusion, PhantomConfig, PhantomConfigError};
+use super::fe_table::{FeLaw, Strain};
 
 /// Dimitriadis et al. (2002) bonded-layer polynomial, incompressible (ν = 0.5).
 const BONDED: [f64; 4] = [1.133, 1.283, 0.769, 0.0975];
@@ -122,12 +123,16 @@ pub(crate) struct ContactLaw {
     inv_thickness_mm: f64,
     depth_cap_mm: f64,
     terms: Vec<InclusionTerm>,
+    /// The finite-element law, when the config asks for it (replaces the closed forms).
+    fe: Option<FeLaw>,
 }
 
 impl ContactLaw {
     /// Builds the law from an already-validated configuration.
-    #[must_use]
-    pub(crate) fn new(config: &PhantomConfig) -> Self {
+    ///
+    /// # Errors
+    /// The finite-element law refuses a phantom its tables do not cover.
+    pub(crate) fn new(config: &PhantomConfig) -> Result<Self, PhantomConfigError> {
         let nu = config.block.poisson_ratio;
         let e_n_per_mm2 = config.block.modulus_kpa * 1e-3;
         let g_n_per_mm2 = e_n_per_mm2 / (2.0 * (1.0 + nu));
@@ -136,7 +141,12 @@ impl ContactLaw {
             BaseCondition::Unbonded => Some(UNBONDED),
             BaseCondition::HalfSpace => None,
         };
-        Self {
+        let fe = match config.contact {
+            ContactModel::Fe => Some(FeLaw::new(config, Strain::Large)?),
+            ContactModel::FeSmallStrain => Some(FeLaw::new(config, Strain::Small)?),
+            ContactModel::Surrogate => None,
+        };
+        Ok(Self {
             hertz_n_per_mm2: 4.0 * e_n_per_mm2 / (3.0 * (1.0 - nu * nu)),
             shear_n_per_mm2: 8.0 * g_n_per_mm2 / (2.0 - nu),
             radius_mm: config.indenter.radius_mm,
@@ -145,7 +155,8 @@ impl ContactLaw {
             inv_thickness_mm: 1.0 / config.block.thickness_mm,
             depth_cap_mm: DEPTH_CAP_FRACTION * config.block.thickness_mm,
             terms: config.inclusions.iter().map(InclusionTerm::new).collect(),
-        }
+            fe,
+        })
     }
 
     /// Elastic (unrelaxed) contact at lateral position (x, y) and depth below the undeformed
@@ -164,6 +175,17 @@ impl ContactLaw {
         let d = depth_mm.min(self.depth_cap_mm);
         let r = self.radius_mm;
         let a = (r * d).sqrt();
+        if let Some(fe) = &self.fe {
+            let (mut force_n, factor) = fe.evaluate(x_mm, y_mm, d);
+            if depth_mm > d {
+                force_n += BOTTOM_STIFFNESS_N_PER_MM * (depth_mm - d);
+            }
+            return ElasticContact {
+                force_n,
+                modulus_factor: factor,
+                contact_radius_mm: a,
+            };
+        }
         // Hertz blended into F ∝ d²: d·√(d·(R + d/λ)) = √R·d^{3/2}·√(1 + d/(λR)).
         let mut shape = d * (d * (r + d * self.inv_crossover_radii)).sqrt();
         if let Some(c) = &self.base {

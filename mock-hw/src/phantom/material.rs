@@ -6,8 +6,8 @@ use core::fmt;
 use core::str::FromStr;
 
 use super::config::{
-    BaseCondition, Block, DEFAULT_BACKGROUND_MODULUS_KPA, ECOFLEX_00_10_MODULUS_KPA,
-    ECOFLEX_00_30_MODULUS_KPA, Friction, Inclusion, Indenter, PhantomConfig,
+    BaseCondition, Block, ContactModel, DEFAULT_BACKGROUND_MODULUS_KPA, ECOFLEX_00_10_MODULUS_KPA,
+    ECOFLEX_00_30_MODULUS_KPA, Friction, Inclusion, Indenter, MovingContact, PhantomConfig,
     SILICONE_NODULE_MODULUS_RATIO, Viscoelastic,
 };
 
@@ -97,6 +97,8 @@ impl Material {
             viscoelastic: self.viscoelastic(),
             friction: Friction { coefficient: 0.6 },
             inclusions: Vec::new(),
+            contact: ContactModel::default(),
+            moving_contact: MovingContact::default(),
         }
     }
 }

@@ -30,22 +30,26 @@
 
 mod config;
 mod contact;
+mod fe_table;
 mod material;
 mod model;
 mod preset;
+mod strip;
 mod transducer;
 
 #[allow(deprecated)]
 pub use config::ECOFLEX_00_10_THINNER_50_MODULUS_KPA;
 pub use config::{
-    BaseCondition, Block, DEFAULT_BACKGROUND_MODULUS_KPA, ECOFLEX_00_10_MODULUS_KPA,
+    BaseCondition, Block, ContactModel, DEFAULT_BACKGROUND_MODULUS_KPA, ECOFLEX_00_10_MODULUS_KPA,
     ECOFLEX_00_10_MODULUS_SD_KPA, ECOFLEX_00_10_PRONY_G, ECOFLEX_00_10_PRONY_TAU_S,
     ECOFLEX_00_10_THINNER_37_5_MODULUS_KPA, ECOFLEX_00_10_THINNER_37_5_MODULUS_SD_KPA,
     ECOFLEX_00_30_MODULUS_KPA, ECOFLEX_00_50_MODULUS_KPA, Friction, Inclusion, Indenter,
-    MAX_INCLUSIONS, MAX_PRONY_TERMS, PhantomConfig, PhantomConfigError, PhantomGeometry, PronyTerm,
-    SILICONE_NODULE_MODULUS_RATIO, SLS_RELAXATION_FRACTION, SLS_RELAXATION_TIME_S, Viscoelastic,
-    ViscoelasticFormError,
+    MAX_INCLUSIONS, MAX_PRONY_TERMS, MovingContact, PhantomConfig, PhantomConfigError,
+    PhantomGeometry, PronyTerm, SILICONE_NODULE_MODULUS_RATIO, SLS_RELAXATION_FRACTION,
+    SLS_RELAXATION_TIME_S, Viscoelastic, ViscoelasticFormError,
 };
+#[doc(hidden)]
+pub use fe_table::reference_curve;
 pub use material::{
     Material, NoduleMaterial, ParseMaterialError, ParseNoduleMaterialError,
     SYLGARD_184_RT_MODULUS_KPA,

@@ -1,8 +1,10 @@
 //! The stateful phantom: viscoelastic (Prony series) history with unilateral contact, and the
 //! tangential stick/slip spring. Update laws: `docs/physics.md` §4 and §5.
 
+use super::config::MovingContact;
 use super::config::{MAX_PRONY_TERMS, PhantomConfig, PhantomConfigError, PhantomGeometry};
 use super::contact::{ContactLaw, ElasticContact};
+use super::strip::Strip;
 
 /// Finite lateral coordinates are clamped to ±this many mm before use.
 const POSITION_LIMIT_MM: f64 = 1e9;
@@ -38,7 +40,7 @@ pub struct ContactWrench {
     pub fz_n: f64,
 }
 
-const N: usize = MAX_PRONY_TERMS;
+pub(super) const N: usize = MAX_PRONY_TERMS;
 
 /// A 3 × 3 matrix, row-major.
 type Mat = [[f64; N]; N];
@@ -85,7 +87,7 @@ fn mat_exp(a: &Mat) -> Mat {
 
 /// Step-size dependent coefficients of the exact exponential update, cached per Δt.
 #[derive(Debug, Clone, Copy)]
-struct StepCoefficients {
+pub(super) struct StepCoefficients {
     dt_s: f64,
     /// e^{−Δt/τ_k} per arm.
     decay: [f64; N],
@@ -136,6 +138,53 @@ impl StepCoefficients {
     }
 }
 
+/// One material point of the Prony series in force space, advanced over one step whose
+/// coefficients are `c`: Lee–Radok while loading, a coupled free recovery of the dent while the
+/// surface recovers more slowly than the load falls (`docs/physics.md` §4.3). `internal` holds
+/// the arms' relaxed parts and `input` the elastic input at the end of the last step, both in
+/// newtons; the return is the point's force, >= 0.
+#[inline]
+pub(super) fn relax_point(
+    c: &StepCoefficients,
+    fraction: &[f64; N],
+    arms: usize,
+    internal: &mut [f64; N],
+    input: &mut f64,
+    elastic_n: f64,
+) -> f64 {
+    let u0 = *input;
+    // Exact update of dq_k/dt = (u − q_k)/τ_k for u linear over the step (Lee–Radok while
+    // loading).
+    let mut q_contact = *internal;
+    let mut relaxed_n = 0.0;
+    for (k, q) in q_contact.iter_mut().enumerate().take(arms) {
+        *q = c.decay[k] * *q + (1.0 - c.decay[k]) * u0 + (elastic_n - u0) * c.ramp[k];
+        relaxed_n += fraction[k] * *q;
+    }
+    let f_contact = elastic_n - relaxed_n;
+    if f_contact >= 0.0 {
+        *internal = q_contact;
+        *input = elastic_n;
+        f_contact
+    } else {
+        // The surface recovers more slowly than the probe retracts: contact is lost and
+        // the dent creeps back under zero load.
+        let q0 = *internal;
+        let mut dent_n = 0.0;
+        for (k, q) in internal.iter_mut().enumerate().take(arms) {
+            *q = c.free[k]
+                .iter()
+                .zip(&q0)
+                .take(arms)
+                .map(|(m, q)| m * q)
+                .sum();
+            dent_n += fraction[k] * *q;
+        }
+        *input = elastic_n.max(dent_n);
+        (elastic_n - dent_n).max(0.0)
+    }
+}
+
 /// A silicone phantom under a rigid spherical indenter: call [`Phantom::step`] once per sensor
 /// sample with the sample time and the probe position.
 ///
@@ -164,6 +213,8 @@ pub struct Phantom {
     last_xy_mm: Option<(f64, f64)>,
     /// Tangential spring deflection, mm.
     shear_mm: (f64, f64),
+    /// The strip of material points under the moving contact, when the config asks for it.
+    strip: Option<Strip>,
     wrench: ContactWrench,
     /// The last elastic evaluation and the bit patterns of the (x, y, depth) it was made at: the
     /// law is a pure function of the position, and a robot moves its tool at its interpolation
@@ -178,7 +229,7 @@ impl Phantom {
     /// Any field of `config` outside its range (see [`PhantomConfig::validate`]).
     pub fn new(config: PhantomConfig) -> Result<Self, PhantomConfigError> {
         config.validate()?;
-        let law = ContactLaw::new(&config);
+        let law = ContactLaw::new(&config)?;
         let mut arms = 0;
         let mut fraction = [0.0; N];
         let mut tau_s = [1.0; N];
@@ -202,6 +253,7 @@ impl Phantom {
             input_n: 0.0,
             last_xy_mm: None,
             shear_mm: (0.0, 0.0),
+            strip: (config.moving_contact == MovingContact::LocalHistory).then(Strip::default),
             wrench: ContactWrench::default(),
             elastic_memo: None,
             config,
@@ -233,6 +285,9 @@ impl Phantom {
         self.input_n = 0.0;
         self.last_xy_mm = None;
         self.shear_mm = (0.0, 0.0);
+        if let Some(strip) = &mut self.strip {
+            *strip = Strip::default();
+        }
         self.wrench = ContactWrench::default();
     }
 
@@ -295,15 +350,17 @@ impl Phantom {
                 contact
             }
         };
-        let fz_n = self.normal_force(dt_s, contact.force_n);
+        let fz_n = self.normal_force(dt_s, contact.force_n, probe.x_mm, contact.contact_radius_mm);
         let (fx_n, fy_n) = self.tangential(probe, &contact, fz_n);
         self.wrench = ContactWrench { fx_n, fy_n, fz_n };
         self.wrench
     }
 
-    /// Generalised Maxwell model in force space with unilateral contact (`docs/physics.md` §4).
+    /// Generalised Maxwell model in force space with unilateral contact (`docs/physics.md` §4):
+    /// the whole contact as one material point, or the strip of points under the moving
+    /// contact (§4.4).
     #[inline]
-    fn normal_force(&mut self, dt_s: f64, elastic_n: f64) -> f64 {
+    fn normal_force(&mut self, dt_s: f64, elastic_n: f64, x_mm: f64, radius_mm: f64) -> f64 {
         if self.arms == 0 {
             self.input_n = elastic_n;
             return elastic_n;
@@ -312,39 +369,24 @@ impl Phantom {
         if (dt_s - self.coeffs.dt_s).abs() > 1e-9 * scale {
             self.coeffs = StepCoefficients::new(dt_s, &self.fraction, &self.tau_s, self.arms);
         }
-        let c = &self.coeffs;
-        let u0 = self.input_n;
-        // Exact update of dq_k/dt = (u − q_k)/τ_k for u linear over the step (Lee–Radok while
-        // loading).
-        let mut q_contact = self.internal_n;
-        let mut relaxed_n = 0.0;
-        for (k, q) in q_contact.iter_mut().enumerate().take(self.arms) {
-            *q = c.decay[k] * *q + (1.0 - c.decay[k]) * u0 + (elastic_n - u0) * c.ramp[k];
-            relaxed_n += self.fraction[k] * *q;
+        if let Some(strip) = &mut self.strip {
+            return strip.step(
+                &self.coeffs,
+                &self.fraction,
+                self.arms,
+                elastic_n,
+                x_mm,
+                radius_mm,
+            );
         }
-        let f_contact = elastic_n - relaxed_n;
-        if f_contact >= 0.0 {
-            self.internal_n = q_contact;
-            self.input_n = elastic_n;
-            f_contact
-        } else {
-            // The surface recovers more slowly than the probe retracts: contact is lost and
-            // the dent creeps back under zero load.
-            let q0 = self.internal_n;
-            let arms = self.arms;
-            let mut dent_n = 0.0;
-            for (k, q) in self.internal_n.iter_mut().enumerate().take(arms) {
-                *q = c.free[k]
-                    .iter()
-                    .zip(&q0)
-                    .take(arms)
-                    .map(|(m, q)| m * q)
-                    .sum();
-                dent_n += self.fraction[k] * *q;
-            }
-            self.input_n = elastic_n.max(dent_n);
-            (elastic_n - dent_n).max(0.0)
-        }
+        relax_point(
+            &self.coeffs,
+            &self.fraction,
+            self.arms,
+            &mut self.internal_n,
+            &mut self.input_n,
+            elastic_n,
+        )
     }
 
     /// Mindlin shear spring limited by Coulomb friction (`docs/physics.md` §5).

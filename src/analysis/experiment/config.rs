@@ -38,6 +38,8 @@ pub const WORLD_SECTIONS: &[(&str, &str)] = &[
     ("relaxation", "phantom.relaxation"),
     ("thickness_mm", "phantom.thickness_mm"),
     ("site", "phantom.site"),
+    ("contact", "phantom.contact"),
+    ("moving_contact", "phantom.moving_contact"),
     ("sensor_rate_hz", "sensor.rate_hz"),
     ("sensor_records_per_datagram", "sensor.records_per_datagram"),
     ("sensor_noise_n", "sensor.noise_n"),

@@ -214,6 +214,10 @@ pub struct TrialResult {
     pub detected_contact_z_mm: Option<f64>,
     /// The world only, where the truth is known: the estimate minus the true surface z, millimetres.
     pub surface_error_mm: Option<f64>,
+    /// The world only: the palpated point's offset from the nodule axis, phantom frame `[x, y]`
+    /// in millimetres (x along the default sinusoid), as the site rule placed it
+    /// (`phantom.site`).
+    pub site_offset_mm: Option<[f64; 2]>,
     /// Simulated (or real) duration of the run, seconds.
     pub duration_s: f64,
     /// The world's trace hash, hexadecimal (equal for equal runs); `None` for a real-time run.

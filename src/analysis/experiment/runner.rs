@@ -153,6 +153,7 @@ pub(super) fn result_of(
         surface_residual_n: surface.and_then(|s| s.residual_n),
         detected_contact_z_mm: summary.and_then(|s| s.contact_z_mm),
         surface_error_mm: None,
+        site_offset_mm: None,
         duration_s,
         trace_hash,
         series: collected.series,
@@ -196,8 +197,10 @@ impl TrialRunner for WorldTrialRunner {
             Some(format!("{:016x}", report.trace_hash)),
             collected,
         );
-        let truth_mm = self.trial_config(spec).true_surface_z_mm();
+        let config = self.trial_config(spec);
+        let truth_mm = config.true_surface_z_mm();
         result.surface_error_mm = result.surface_z_mm.map(|z| z - truth_mm);
+        result.site_offset_mm = Some(config.site_offset_xy_mm());
         Ok(result)
     }
 
