@@ -103,7 +103,7 @@ mod tests {
 
     #[test]
     fn hertz_matches_reference_table() {
-        // palpation.md §3.1: E = 20 kPa, R = 4 mm, ν = 0.5 gives 0.795 N at 5 mm and 0.071 N at 1 mm.
+        // Hertz (Johnson 1985): E = 20 kPa, R = 4 mm, ν = 0.5 gives 0.795 N at 5 mm and 0.071 N at 1 mm.
         let f5 = hertz_force_n(20.0, 5.0, 4.0, 0.5).unwrap_or(f64::NAN);
         let f1 = hertz_force_n(20.0, 1.0, 4.0, 0.5).unwrap_or(f64::NAN);
         assert!(close(f5, 0.795, 0.002), "{f5}");

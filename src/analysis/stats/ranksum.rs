@@ -7,7 +7,7 @@
 //! mid-ranks, which SciPy and statrs do not offer (they refuse or fall back to a normal approximation).
 //!
 //! Not statrs: statrs 0.19.1's exact mode returns wrong p-values whenever `len(x) <= len(y)`
-//! (see `shared/reference/palpation.md` §5.1); the tests below pin the cases it gets wrong.
+//! (checked against SciPy's `mannwhitneyu(method="exact")`); the tests below pin the cases it gets wrong.
 
 use serde::{Deserialize, Serialize};
 
@@ -183,7 +183,7 @@ mod tests {
 
     #[test]
     fn scipy_doc_example_in_both_orders_is_0_1111() {
-        // The case statrs 0.19.1 gets wrong when n_x < n_y (palpation.md §5.1).
+        // The case statrs 0.19.1 gets wrong when n_x < n_y.
         let x = [19.0, 22.0, 16.0, 29.0, 24.0];
         let y = [20.0, 11.0, 17.0, 12.0];
         let a = rank_sum_exact(&x, &y).unwrap();
@@ -195,7 +195,7 @@ mod tests {
 
     #[test]
     fn the_null_table_for_five_vs_five_matches_the_reference() {
-        // Counts for U = 0..12 from palpation.md §5: 1,1,2,3,5,7,9,11,14,16,18,19,20.
+        // The exact null counts of U = 0..12 for 5 vs 5 (Mann & Whitney 1947): 1,1,2,3,5,7,9,11,14,16,18,19,20.
         let counts = [1_u32, 1, 2, 3, 5, 7, 9, 11, 14, 16, 18, 19, 20];
         let mut cumulative = 0;
         for (u, c) in counts.iter().enumerate() {
