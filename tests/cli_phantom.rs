@@ -361,6 +361,8 @@ fn a_fit_recovers_the_world_phantom_from_its_recordings() {
         "{}",
         v["residual_n"]
     );
+    let delay_ms = v["state_delay_ms"]["value"].as_f64().unwrap();
+    assert!(delay_ms.abs() < 30.0, "robot-state delay {delay_ms} ms");
     let thickness = v["thickness_mm"]["value"]
         .as_f64()
         .expect("three depths: the thickness is fitted");
@@ -406,6 +408,18 @@ fn a_short_hold_drops_the_slow_arm_and_one_depth_leaves_the_thickness_unfitted()
     assert_eq!(dropped.len(), 1);
     assert_eq!(dropped[0]["tau_s"].as_f64(), Some(10.0));
     assert!(v["thickness_mm"].is_null());
+    assert_eq!(v["model_thickness_mm"].as_f64(), Some(40.0));
+    let held = json_of(&palpate(&[
+        "phantom",
+        "fit",
+        "--json",
+        "--thickness-mm",
+        "60",
+        file.to_str().unwrap(),
+    ]));
+    assert!(held["thickness_mm"].is_null());
+    assert_eq!(held["model_thickness_mm"].as_f64(), Some(60.0));
+    assert!(held["thickness_note"].as_str().unwrap().contains("60"));
     let out = palpate(&["phantom", "fit", file.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(

@@ -14,8 +14,9 @@
 //! `Q_k` its relaxation-filtered copy at the fixed time τ_k: linear in `E` and in each `E·f_k`. So
 //! for a given surface and thickness the modulus and the arms come from one non-negative linear
 //! least-squares solve (each `Q_k` is read from a one-arm `Phantom`, so the model is the phantom's
-//! own). The surfaces (one per recording) and the layer thickness are found by a scan and a
-//! golden-section search around that solve. The standard deviations come from the residual and the
+//! own). The surfaces (one per recording), one delay of the robot states against the force
+//! samples and the layer thickness are found by a scan and a golden-section search around that
+//! solve. The standard deviations come from the residual and the
 //! Jacobian of every fitted parameter (surfaces and thickness included), with the residual variance
 //! scaled for the residuals' lag-1 autocorrelation.
 
@@ -44,6 +45,9 @@ pub const THICKNESS_DEPTH_SPREAD_MM: f64 = 1.0;
 
 /// The surface is searched within this distance of the controller's estimate, mm.
 pub const SURFACE_SEARCH_MM: f64 = 1.5;
+
+/// The robot-state delay is searched within ± this, s.
+pub const STATE_DELAY_MAX_S: f64 = 0.03;
 
 /// The thickness search range, mm.
 pub const THICKNESS_RANGE_MM: (f64, f64) = (8.0, 400.0);
@@ -136,9 +140,44 @@ pub struct Indentation {
     pub hold_s: f64,
     /// Force samples read.
     pub samples: usize,
+    /// The robot states: time since the first force sample (s) and tip height (mm).
+    pub states: Vec<(f64, f64)>,
+    /// Every force sample's time since the first (s) and its bin.
+    pub sample_times: Vec<(f64, usize)>,
 }
 
 impl Indentation {
+    /// The mean tip height per bin with the robot states taken `delay_s` later than logged (a
+    /// positive delay: the states describe the probe `delay_s` before they were logged).
+    pub fn tip_with_delay_mm(&self, delay_s: f64) -> Vec<f64> {
+        if delay_s == 0.0 || self.states.is_empty() || self.sample_times.is_empty() {
+            return self.tip_z_mm.clone();
+        }
+        let mut sum = vec![0.0; self.tip_z_mm.len()];
+        let mut count = vec![0.0_f64; self.tip_z_mm.len()];
+        for &(t, bin) in &self.sample_times {
+            let at = t + delay_s;
+            let i = self.states.partition_point(|s| s.0 <= at);
+            let z = match (
+                i.checked_sub(1).and_then(|j| self.states.get(j)),
+                self.states.get(i),
+            ) {
+                (Some(a), Some(b)) if b.0 > a.0 => a.1 + (at - a.0) / (b.0 - a.0) * (b.1 - a.1),
+                (Some(a), _) => a.1,
+                (None, Some(b)) => b.1,
+                (None, None) => f64::NAN,
+            };
+            if let (Some(s), Some(c)) = (sum.get_mut(bin), count.get_mut(bin)) {
+                *s += z;
+                *c += 1.0;
+            }
+        }
+        sum.iter()
+            .zip(&count)
+            .map(|(s, c)| s / c.max(1.0))
+            .collect()
+    }
+
     /// The deepest tip position below `surface_z_mm`, mm.
     pub fn max_depth_mm(&self, surface_z_mm: f64) -> f64 {
         self.tip_z_mm
@@ -426,9 +465,12 @@ pub fn read_indentation(path: &Path) -> Result<Indentation, PhantomFitError> {
     // Bins of BIN_S.
     let (mut t_s, mut force_n, mut tip_z_mm) = (Vec::new(), Vec::new(), Vec::new());
     let mut current: Option<(u64, f64, f64, f64, f64)> = None;
+    let mut sample_times = Vec::with_capacity(forces.len());
     for &(t, f) in &forces {
         let rel_s = t.saturating_sub(t0) as f64 * 1e-9;
         let bin = (rel_s / BIN_S).floor() as u64;
+        let index = t_s.len() + usize::from(current.as_ref().is_some_and(|c| c.0 != bin));
+        sample_times.push((rel_s, index));
         let z = tip_at(&states, t);
         match &mut current {
             Some((b, n, st, sf, sz)) if *b == bin => {
@@ -468,6 +510,11 @@ pub fn read_indentation(path: &Path) -> Result<Indentation, PhantomFitError> {
         surface_source: source,
         hold_s,
         samples: forces.len(),
+        states: states
+            .iter()
+            .map(|&(t, z)| ((i128::from(t) - i128::from(t0)) as f64 * 1e-9, z))
+            .collect(),
+        sample_times,
     })
 }
 
@@ -481,6 +528,11 @@ pub struct FitOptions {
     pub probe_xy_mm: [f64; 2],
     /// The relaxation times of the arms, s (at most [`MAX_PRONY_TERMS`]).
     pub tau_s: Vec<f64>,
+    /// Hold the layer thickness at this, mm, instead of fitting it.
+    pub thickness_mm: Option<f64>,
+    /// Also fit a delay of the robot states against the force samples (one for every recording,
+    /// within ±[`STATE_DELAY_MAX_S`]).
+    pub fit_state_delay: bool,
 }
 
 impl Default for FitOptions {
@@ -489,6 +541,8 @@ impl Default for FitOptions {
             base: PhantomConfig::default(),
             probe_xy_mm: [0.0, 0.0],
             tau_s: DEFAULT_TAU_S.to_vec(),
+            thickness_mm: None,
+            fit_state_delay: true,
         }
     }
 }
@@ -571,6 +625,9 @@ pub struct FitReport {
     pub uncertainty: &'static str,
     /// Per recording.
     pub per_recording: Vec<RecordingFit>,
+    /// The fitted delay of the robot states against the force samples, ms (positive: a state
+    /// describes the probe that long before it was logged); `None` when not fitted.
+    pub state_delay_ms: Option<Estimate>,
     /// Whether the search was stopped early (the best parameters so far are reported).
     pub interrupted: bool,
 }
@@ -668,6 +725,14 @@ impl fmt::Display for FitReport {
                 note.as_deref().unwrap_or("not identified")
             )?,
         }
+        if let Some(d) = &self.state_delay_ms {
+            writeln!(
+                f,
+                "  robot states    {:+.2} ± {} ms against the force samples",
+                d.value,
+                sd(d.sd, 2)
+            )?;
+        }
         writeln!(f, "  (± one standard deviation, {})", self.uncertainty)?;
         for r in &self.per_recording {
             writeln!(
@@ -698,6 +763,7 @@ struct Basis {
 
 fn basis(
     rec: &Indentation,
+    tip_z_mm: &[f64],
     surface_z_mm: f64,
     thickness_mm: f64,
     options: &FitOptions,
@@ -713,8 +779,7 @@ fn basis(
         y_mm,
         depth_mm: surface_z_mm - z,
     };
-    let p: Vec<f64> = rec
-        .tip_z_mm
+    let p: Vec<f64> = tip_z_mm
         .iter()
         .map(|z| elastic.elastic_force_n(probe(*z)))
         .collect();
@@ -726,7 +791,7 @@ fn basis(
         let q: Vec<f64> = rec
             .t_s
             .iter()
-            .zip(&rec.tip_z_mm)
+            .zip(tip_z_mm)
             .zip(&columns[0])
             .map(|((t, z), p)| (p - phantom.step(*t, probe(*z)).fz_n) / PROBE_FRACTION)
             .collect();
@@ -901,22 +966,41 @@ pub fn fit(
         .collect();
     let spread = depths.iter().fold(f64::NEG_INFINITY, |m, d| m.max(*d))
         - depths.iter().fold(f64::INFINITY, |m, d| m.min(*d));
-    let fit_thickness = recordings.len() >= 2 && spread >= THICKNESS_DEPTH_SPREAD_MM;
-    let mut thickness_note = (!fit_thickness).then(|| {
-        format!(
-            "it needs recordings whose final depths differ by at least {THICKNESS_DEPTH_SPREAD_MM} mm (these span {:.2} mm)",
-            spread.max(0.0)
-        )
-    });
-    let mut thickness = options.base.block.thickness_mm;
+    let fit_thickness = options.thickness_mm.is_none()
+        && recordings.len() >= 2
+        && spread >= THICKNESS_DEPTH_SPREAD_MM;
+    let mut thickness_note = match options.thickness_mm {
+        Some(h) => Some(format!("held at {h} mm as asked")),
+        None => (!fit_thickness).then(|| {
+            format!(
+                "it needs recordings whose final depths differ by at least {THICKNESS_DEPTH_SPREAD_MM} mm (these span {:.2} mm)",
+                spread.max(0.0)
+            )
+        }),
+    };
+    let mut thickness = options
+        .thickness_mm
+        .unwrap_or(options.base.block.thickness_mm);
+    let mut delay_s = 0.0;
+    // A delay needs the robot states themselves (a synthetic indentation may carry only bins).
+    let fit_delay = options.fit_state_delay && recordings.iter().all(|r| !r.states.is_empty());
+    let mut tips: Vec<Vec<f64>> = recordings.iter().map(|r| r.tip_z_mm.clone()).collect();
     let mut surfaces: Vec<f64> = recordings
         .iter()
         .map(|r| r.controller_surface_z_mm)
         .collect();
-    let mut normals: Vec<Normal> = Vec::with_capacity(recordings.len());
-    for (rec, &z) in recordings.iter().zip(&surfaces) {
-        normals.push(Normal::of(rec, &basis(rec, z, thickness, options, &taus)?));
-    }
+    let normals_at = |tips: &[Vec<f64>],
+                      surfaces: &[f64],
+                      h: f64|
+     -> Result<Vec<Normal>, PhantomFitError> {
+        recordings
+            .iter()
+            .zip(tips)
+            .zip(surfaces)
+            .map(|((rec, tip), &z)| Ok(Normal::of(rec, &basis(rec, tip, z, h, options, &taus)?)))
+            .collect()
+    };
+    let mut normals = normals_at(&tips, &surfaces, thickness)?;
     let total = |normals: &[Normal]| -> f64 {
         let mut sum = normals[0].clone();
         for n in &normals[1..] {
@@ -948,7 +1032,7 @@ pub fn fit(
                 let mut trial = normals.clone();
                 trial[i] = Normal::of(
                     &recordings[i],
-                    &basis(&recordings[i], z, thickness, options, &taus)?,
+                    &basis(&recordings[i], &tips[i], z, thickness, options, &taus)?,
                 );
                 Ok(total(&trial))
             };
@@ -956,8 +1040,24 @@ pub fn fit(
             surfaces[i] = z;
             normals[i] = Normal::of(
                 &recordings[i],
-                &basis(&recordings[i], z, thickness, options, &taus)?,
+                &basis(&recordings[i], &tips[i], z, thickness, options, &taus)?,
             );
+        }
+        if fit_delay {
+            if stop() {
+                interrupted = true;
+                break;
+            }
+            progress.message(&format!("round {}: robot state delay", round + 1));
+            let mut eval = |d: f64| -> Result<f64, PhantomFitError> {
+                let trial_tips: Vec<Vec<f64>> =
+                    recordings.iter().map(|r| r.tip_with_delay_mm(d)).collect();
+                Ok(total(&normals_at(&trial_tips, &surfaces, thickness)?))
+            };
+            let (d, _) = minimise(-STATE_DELAY_MAX_S, STATE_DELAY_MAX_S, 25, &mut eval)?;
+            delay_s = d;
+            tips = recordings.iter().map(|r| r.tip_with_delay_mm(d)).collect();
+            normals = normals_at(&tips, &surfaces, thickness)?;
         }
         if fit_thickness {
             if stop() {
@@ -967,18 +1067,11 @@ pub fn fit(
             progress.message(&format!("round {}: thickness", round + 1));
             let (lo, hi) = THICKNESS_RANGE_MM;
             let mut eval = |log_h: f64| -> Result<f64, PhantomFitError> {
-                let h = log_h.exp();
-                let mut trial = Vec::with_capacity(recordings.len());
-                for (rec, &z) in recordings.iter().zip(&surfaces) {
-                    trial.push(Normal::of(rec, &basis(rec, z, h, options, &taus)?));
-                }
-                Ok(total(&trial))
+                Ok(total(&normals_at(&tips, &surfaces, log_h.exp())?))
             };
             let (log_h, _) = minimise(lo.ln(), hi.ln(), 25, &mut eval)?;
             thickness = log_h.exp();
-            for (j, (rec, &z)) in recordings.iter().zip(&surfaces).enumerate() {
-                normals[j] = Normal::of(rec, &basis(rec, z, thickness, options, &taus)?);
-            }
+            normals = normals_at(&tips, &surfaces, thickness)?;
         }
         let now = total(&normals);
         if (previous - now).abs() <= 1e-9 * previous.max(1e-12) {
@@ -997,6 +1090,8 @@ pub fn fit(
     progress.message("uncertainty");
     finish(
         recordings,
+        &tips,
+        fit_delay.then_some(delay_s),
         options,
         &taus,
         dropped_arms,
@@ -1046,11 +1141,14 @@ fn predict(b: &Basis, coef: &DVector<f64>) -> Vec<f64> {
 
 #[allow(
     clippy::too_many_arguments,
+    clippy::too_many_lines,
     clippy::cast_precision_loss,
     reason = "the fitted state is handed over as it is; counts of bins are far below 2^53"
 )]
 fn finish(
     recordings: &[Indentation],
+    tips: &[Vec<f64>],
+    delay_s: Option<f64>,
     options: &FitOptions,
     taus: &[f64],
     dropped_arms: Vec<DroppedArm>,
@@ -1062,8 +1160,9 @@ fn finish(
 ) -> Result<FitReport, PhantomFitError> {
     let bases: Vec<Basis> = recordings
         .iter()
+        .zip(tips)
         .zip(surfaces)
-        .map(|(rec, &z)| basis(rec, z, thickness, options, taus))
+        .map(|((rec, tip), &z)| basis(rec, tip, z, thickness, options, taus))
         .collect::<Result<_, _>>()?;
     let mut sum: Option<Normal> = None;
     for (rec, b) in recordings.iter().zip(&bases) {
@@ -1090,20 +1189,25 @@ fn finish(
     // Jacobian columns: the linear coefficients (those not fixed at 0), every surface, the
     // thickness when fitted.
     let free: Vec<usize> = (0..k).filter(|&j| j == 0 || coef[j] > 0.0).collect();
-    let n_params = free.len() + recordings.len() + usize::from(thickness_fitted);
+    let n_params = free.len()
+        + recordings.len()
+        + usize::from(delay_s.is_some())
+        + usize::from(thickness_fitted);
+    let delay_column = free.len() + recordings.len();
+    let delay_step_s = 5e-4;
     let mut jtj = DMatrix::<f64>::zeros(n_params, n_params);
     let mut offset = 0;
     let surface_step_mm = 1e-3;
     let thickness_step = thickness * 1e-2;
     let thickness_columns: Option<Vec<Vec<f64>>> = if thickness_fitted {
         let mut cols = Vec::new();
-        for (rec, &z) in recordings.iter().zip(surfaces) {
+        for ((rec, tip), &z) in recordings.iter().zip(tips).zip(surfaces) {
             let up = predict(
-                &basis(rec, z, thickness + thickness_step, options, taus)?,
+                &basis(rec, tip, z, thickness + thickness_step, options, taus)?,
                 &coef,
             );
             let down = predict(
-                &basis(rec, z, thickness - thickness_step, options, taus)?,
+                &basis(rec, tip, z, thickness - thickness_step, options, taus)?,
                 &coef,
             );
             cols.push(
@@ -1121,13 +1225,46 @@ fn finish(
     let mut lag_one = 0.0;
     for (r, (rec, b)) in recordings.iter().zip(&bases).enumerate() {
         let up = predict(
-            &basis(rec, surfaces[r] + surface_step_mm, thickness, options, taus)?,
+            &basis(
+                rec,
+                &tips[r],
+                surfaces[r] + surface_step_mm,
+                thickness,
+                options,
+                taus,
+            )?,
             &coef,
         );
         let down = predict(
-            &basis(rec, surfaces[r] - surface_step_mm, thickness, options, taus)?,
+            &basis(
+                rec,
+                &tips[r],
+                surfaces[r] - surface_step_mm,
+                thickness,
+                options,
+                taus,
+            )?,
             &coef,
         );
+        let delay_derivative: Option<Vec<f64>> = match delay_s {
+            Some(d) => {
+                let at = |d: f64| -> Result<Vec<f64>, PhantomFitError> {
+                    let tip = rec.tip_with_delay_mm(d);
+                    Ok(predict(
+                        &basis(rec, &tip, surfaces[r], thickness, options, taus)?,
+                        &coef,
+                    ))
+                };
+                let (late, early) = (at(d + delay_step_s)?, at(d - delay_step_s)?);
+                Some(
+                    late.iter()
+                        .zip(&early)
+                        .map(|(l, e)| (l - e) / (2.0 * delay_step_s))
+                        .collect(),
+                )
+            }
+            None => None,
+        };
         let fitted = predict(b, &coef);
         let mut s = 0.0;
         let mut before: Option<f64> = None;
@@ -1147,6 +1284,9 @@ fn finish(
                 };
             }
             row[free.len() + r] = (up[i] - down[i]) / (2.0 * surface_step_mm);
+            if let Some(col) = &delay_derivative {
+                row[delay_column] = col[i];
+            }
             if let Some(cols) = &thickness_columns {
                 row[n_params - 1] = cols[r][i];
             }
@@ -1217,8 +1357,12 @@ fn finish(
         model_thickness_mm: thickness,
         recordings: recordings.len(),
         residual_n: (ssr / n_total.max(1) as f64).sqrt(),
-        uncertainty: "from the residual and the Jacobian of every fitted parameter (surfaces and thickness included), the residual variance scaled by (1 + ρ)/(1 − ρ) for the bins' lag-1 autocorrelation ρ",
+        uncertainty: "from the residual and the Jacobian of every fitted parameter (surfaces, robot-state delay and thickness included), the residual variance scaled by (1 + ρ)/(1 − ρ) for the bins' lag-1 autocorrelation ρ",
         per_recording,
+        state_delay_ms: delay_s.map(|d| Estimate {
+            value: d * 1000.0,
+            sd: var(delay_column).map(|v| v.sqrt() * 1000.0),
+        }),
         interrupted,
     })
 }
@@ -1275,6 +1419,8 @@ mod tests {
             controller_surface_z_mm: -0.3,
             surface_source: "contact_found",
             hold_s,
+            states: Vec::new(),
+            sample_times: Vec::new(),
         }
     }
 
@@ -1308,6 +1454,9 @@ mod tests {
         assert!((report.relaxation[1].fraction - 0.1).abs() < 1e-3);
         assert!(report.per_recording[0].surface_z_mm.abs() < 1e-3);
         assert!(report.thickness_mm.is_none(), "one depth: no thickness");
+        assert!(report.state_delay_ms.is_none(), "no robot states: no delay");
+        let sd = report.modulus_kpa.sd.unwrap();
+        assert!((0.0..0.01).contains(&sd), "{sd}");
         assert!(report.dropped_arms.is_empty());
     }
 

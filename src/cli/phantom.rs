@@ -60,6 +60,9 @@ pub enum PhantomCommand {
         /// The relaxation times of the arms, seconds, comma-separated (at most 3).
         #[arg(long, value_name = "LIST", default_value = "0.1,1,10")]
         tau_s: String,
+        /// Hold the layer thickness at this many mm instead of fitting it.
+        #[arg(long, value_name = "MM")]
+        thickness_mm: Option<f64>,
         /// Write the fitted `[phantom]` section to this TOML file (for --config-file).
         #[arg(long, value_name = "FILE")]
         out: Option<PathBuf>,
@@ -100,8 +103,9 @@ pub(super) fn phantom(command: PhantomCommand, json: bool) -> i32 {
         PhantomCommand::Fit {
             recordings,
             tau_s,
+            thickness_mm,
             out,
-        } => fit(&recordings, &tau_s, out.as_deref(), json),
+        } => fit(&recordings, &tau_s, thickness_mm, out.as_deref(), json),
     }
 }
 
@@ -384,7 +388,13 @@ fn fit_error_code(e: &PhantomFitError) -> i32 {
     }
 }
 
-fn fit(recordings: &[PathBuf], tau_s: &str, out: Option<&Path>, json: bool) -> i32 {
+fn fit(
+    recordings: &[PathBuf],
+    tau_s: &str,
+    thickness_mm: Option<f64>,
+    out: Option<&Path>,
+    json: bool,
+) -> i32 {
     let taus = match parse_taus(tau_s) {
         Ok(t) => t,
         Err(e) => {
@@ -392,8 +402,18 @@ fn fit(recordings: &[PathBuf], tau_s: &str, out: Option<&Path>, json: bool) -> i
             return exit::USAGE;
         }
     };
+    let mut base = PhantomConfig::default();
+    if let Some(h) = thickness_mm {
+        base.block.thickness_mm = h;
+        if let Err(e) = base.validate() {
+            eprintln!("palpate phantom fit: --thickness-mm {h}: {e}");
+            return exit::USAGE;
+        }
+    }
     let options = FitOptions {
+        base,
         tau_s: taus,
+        thickness_mm,
         ..FitOptions::default()
     };
     let stop = Arc::new(AtomicBool::new(false));
