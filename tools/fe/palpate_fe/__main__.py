@@ -42,7 +42,15 @@ def cmd_table(a):
     depths = cf.DEPTHS
     rows, facts = [], []
     for D, K in confs:
-        F, info = curve(a.strain, a.h, D, K, depths, sizes=a.sizes)
+        partial = []
+
+        def on_depth(d, f):
+            # large strain: keep the depths reached so far on disk
+            partial.append(cf.row("axisym", a.strain, a.h, D, K, 0, d, f))
+            cf.write_rows(a.out, rows + partial)
+
+        F, info = curve(a.strain, a.h, D, K, depths, sizes=a.sizes,
+                        on_depth=on_depth if a.strain == "large" else None)
         rows += [cf.row("axisym", a.strain, a.h, D, K, 0, d, f) for d, f in zip(depths, F)
                  if np.isfinite(f)]
         facts.append(info)

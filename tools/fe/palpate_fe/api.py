@@ -12,7 +12,7 @@ SIZES = {"production": PRODUCTION, "large": LARGE, "coarse": COARSE}
 
 
 def curve(strain, h, D, K, depths, sizes=None, scale=1.0, W=None, penalty=1.0e3,
-          penalty_check=None, verbose=False):
+          penalty_check=None, verbose=False, on_depth=None):
     """Forces (mN at E_bg = 1 kPa) at the given depths, and a dict of run facts."""
     t0 = time.time()
     if sizes is None:
@@ -30,7 +30,7 @@ def curve(strain, h, D, K, depths, sizes=None, scale=1.0, W=None, penalty=1.0e3,
     elif strain == "large":
         m = LargeStrain(mesh, h, D, k, penalty=penalty)
         m.verbose = verbose
-        F = m.run(depths, penalty_check=penalty_check)
+        F = m.run(depths, penalty_check=penalty_check, on_depth=on_depth)
         info.update(dofs=int(m.ndofs), newton_iterations=int(m.newton_iters),
                     penalty_kpa_per_mm=penalty, max_depth=m.max_depth,
                     stalled_steps=int(m.stalled), worst_stalled_residual=m.worst_residual)

@@ -244,7 +244,7 @@ class LargeStrain:
         """Newton at depth d from U0; returns (U, force) or raises RuntimeError."""
         return self._newton(d, U0)
 
-    def run(self, depths, step=0.25, min_step=0.25 / 16, penalty_check=None):
+    def run(self, depths, step=0.25, min_step=0.25 / 16, penalty_check=None, on_depth=None):
         """Forces (mN) at increasing depths, stepping d by at most ``step``.
 
         If Newton fails even with the smallest step, the remaining depths are NaN and
@@ -282,6 +282,8 @@ class LargeStrain:
                 break
             self.max_depth = dt
             out.append(force)
+            if on_depth is not None:
+                on_depth(dt, force)
             if penalty_check:
                 eps = self.penalty
                 self.penalty = eps * penalty_check
