@@ -259,9 +259,13 @@ fn off_axis_contrast_is_within_ten_percent_of_the_three_dimensional_table() {
                 .map(|(&(d, f), &(_, f0))| (d, f / f0))
                 .collect();
             let (d, e) = worst(&ratio, |d| force(&p, d) / force(&plain, d));
+            let sur = phantom(h, Some((dia, 2.8, rho)), ContactModel::Surrogate);
+            let sur_plain = phantom(h, None, ContactModel::Surrogate);
+            let (ds, es) = worst(&ratio, |d| force(&sur, d) / force(&sur_plain, d));
             println!(
-                "3D small strain, D {dia} rho {rho}: worst ratio error {:+.2} % at {d} mm",
-                100.0 * e
+                "3D small strain, D {dia} rho {rho}: worst ratio error {:+.2} % at {d} mm (surrogate {:+.2} % at {ds} mm)",
+                100.0 * e,
+                100.0 * es
             );
             checked += 1;
             if e.abs() > 0.10 {
