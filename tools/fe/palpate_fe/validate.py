@@ -25,12 +25,12 @@ class Checks:
                                      tolerance=tol, ok=True, skipped=True))
             return True
         err = value / reference - 1.0
-        ok = (abs(err) <= tol) or not enforce
+        ok = bool(abs(err) <= tol) or not enforce
         tag = ("ok  " if abs(err) <= tol else "FAIL") if enforce else "info"
         print(f"  [{tag}] {name}: {value:.6g} vs {reference:.6g}  error {100 * err:+.3f} %"
               + (f" (tolerance {100 * tol:g} %)" if enforce else ""), flush=True)
-        self.results.append(dict(name=name, value=value, reference=reference,
-                                 error=err, tolerance=tol if enforce else None, ok=ok))
+        self.results.append(dict(name=name, value=float(value), reference=float(reference),
+                                 error=float(err), tolerance=tol if enforce else None, ok=ok))
         return ok
 
     @property
