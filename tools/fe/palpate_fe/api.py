@@ -8,7 +8,10 @@ from .large import LargeStrain
 from .mesh import COARSE, LARGE, PRODUCTION, build_mesh
 from .small import SmallStrain
 
-SIZES = {"production": PRODUCTION, "large": LARGE, "coarse": COARSE}
+SIZES = {"production": PRODUCTION, "large": LARGE, "coarse": COARSE,
+         # the large-strain mesh coarsened x2 (validate: within 0.03 % of "large" without
+         # a nodule, d = 1-4 mm)
+         "large-x2": LARGE.scaled(2.0)}
 
 
 def curve(strain, h, D, K, depths, sizes=None, scale=1.0, W=None, penalty=1.0e3,
