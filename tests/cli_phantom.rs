@@ -104,8 +104,9 @@ fn the_curve_is_the_phantoms_elastic_force_and_its_eq2_stiffness() {
             stiffness[i]
         );
     }
-    // Over a 12 mm nodule the stiffness index rises with depth well above the background.
-    assert!(stiffness[4] > stiffness[0] * 1.2, "{stiffness:?}");
+    // Past the nodule's top (5 mm) the nodule stiffens the phantom against plain silicone.
+    let plain = elastic_forces(Preset::None.phantom(Material::Silicone), 1.5, &[5.5])[0];
+    assert!(got[4] > plain, "{} vs plain {plain}", got[4]);
     // The default depths: 0.25 to 6 mm.
     let v = json_of(&palpate(&["phantom", "curve", "--json"]));
     let d = numbers(&v["depth_mm"]);
@@ -414,12 +415,12 @@ fn a_short_hold_drops_the_slow_arm_and_one_depth_leaves_the_thickness_unfitted()
         "fit",
         "--json",
         "--thickness-mm",
-        "60",
+        "30",
         file.to_str().unwrap(),
     ]));
     assert!(held["thickness_mm"].is_null());
-    assert_eq!(held["model_thickness_mm"].as_f64(), Some(60.0));
-    assert!(held["thickness_note"].as_str().unwrap().contains("60"));
+    assert_eq!(held["model_thickness_mm"].as_f64(), Some(30.0));
+    assert!(held["thickness_note"].as_str().unwrap().contains("30"));
     let out = palpate(&["phantom", "fit", file.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(

@@ -966,11 +966,18 @@ pub fn fit(
         .collect();
     let spread = depths.iter().fold(f64::NEG_INFINITY, |m, d| m.max(*d))
         - depths.iter().fold(f64::INFINITY, |m, d| m.min(*d));
-    let fit_thickness = options.thickness_mm.is_none()
+    let range = thickness_range_mm(&options.base);
+    let wanted = options.thickness_mm.is_none()
         && recordings.len() >= 2
         && spread >= THICKNESS_DEPTH_SPREAD_MM;
+    let (t_lo, t_hi) = range.unwrap_or(THICKNESS_RANGE_MM);
+    let fit_thickness = wanted && range.is_some_and(|(lo, hi)| hi > lo * 1.001);
     let mut thickness_note = match options.thickness_mm {
         Some(h) => Some(format!("held at {h} mm as asked")),
+        None if wanted && !fit_thickness => Some(format!(
+            "the phantom's contact law accepts no thickness but {:.1} mm",
+            options.base.block.thickness_mm
+        )),
         None => (!fit_thickness).then(|| {
             format!(
                 "it needs recordings whose final depths differ by at least {THICKNESS_DEPTH_SPREAD_MM} mm (these span {:.2} mm)",
@@ -1065,7 +1072,7 @@ pub fn fit(
                 break;
             }
             progress.message(&format!("round {}: thickness", round + 1));
-            let (lo, hi) = THICKNESS_RANGE_MM;
+            let (lo, hi) = (t_lo, t_hi);
             let mut eval = |log_h: f64| -> Result<f64, PhantomFitError> {
                 Ok(total(&normals_at(&tips, &surfaces, log_h.exp())?))
             };
@@ -1079,16 +1086,27 @@ pub fn fit(
         }
         previous = now;
     }
-    let at_edge = fit_thickness
-        && (thickness > THICKNESS_RANGE_MM.1 * 0.97 || thickness < THICKNESS_RANGE_MM.0 * 1.03);
+    let at_low = fit_thickness && thickness < t_lo * 1.005;
+    let at_high = fit_thickness && thickness > t_hi / 1.005;
+    let at_edge = at_low || at_high;
+    // An edge the contact law sets (not the search's own 8 or 400 mm) is a value: the layer is at
+    // least (or at most) that thick as far as the law can tell.
+    let law_edge =
+        (at_low && t_lo > THICKNESS_RANGE_MM.0) || (at_high && t_hi < THICKNESS_RANGE_MM.1);
     if at_edge {
-        thickness_note = Some(format!(
-            "the best fit lies at the edge of the search range ({:.0} to {:.0} mm)",
-            THICKNESS_RANGE_MM.0, THICKNESS_RANGE_MM.1
-        ));
+        thickness_note = Some(if law_edge {
+            format!(
+                "the best fit lies at the edge of the thicknesses the contact law accepts ({t_lo:.1} to {t_hi:.1} mm); no SD"
+            )
+        } else {
+            format!(
+                "the best fit lies at the edge of the search range ({:.0} to {:.0} mm)",
+                THICKNESS_RANGE_MM.0, THICKNESS_RANGE_MM.1
+            )
+        });
     }
     progress.message("uncertainty");
-    finish(
+    let mut report = finish(
         recordings,
         &tips,
         fit_delay.then_some(delay_s),
@@ -1100,7 +1118,55 @@ pub fn fit(
         fit_thickness && !at_edge,
         thickness_note,
         interrupted,
-    )
+        (t_lo, t_hi),
+    )?;
+    if law_edge {
+        report.thickness_mm = Some(Estimate {
+            value: thickness,
+            sd: None,
+        });
+    }
+    Ok(report)
+}
+
+/// The part of [`THICKNESS_RANGE_MM`] the base phantom's contact law accepts (its finite-element
+/// tables cover some thicknesses only), edges found to 0.01 %.
+#[allow(clippy::cast_precision_loss, reason = "a grid of 200 points")]
+fn thickness_range_mm(base: &PhantomConfig) -> Option<(f64, f64)> {
+    let accepted = |h: f64| {
+        let mut c = base.clone();
+        c.block.modulus_kpa = REFERENCE_MODULUS_KPA;
+        c.block.thickness_mm = h;
+        Phantom::new(c).is_ok()
+    };
+    let (lo, hi) = THICKNESS_RANGE_MM;
+    let n = 200;
+    let at = |i: usize| lo * (hi / lo).powf(i as f64 / n as f64);
+    let first = (0..=n).find(|&i| accepted(at(i)))?;
+    let last = (first..=n).rev().find(|&i| accepted(at(i)))?;
+    // Bisect each edge between an accepted and a refused grid point.
+    let edge = |mut inside: f64, mut outside: f64| {
+        for _ in 0..40 {
+            let mid = 0.5 * (inside + outside);
+            if accepted(mid) {
+                inside = mid;
+            } else {
+                outside = mid;
+            }
+        }
+        inside
+    };
+    let low = if first == 0 {
+        lo
+    } else {
+        edge(at(first), at(first - 1))
+    };
+    let high = if last == n {
+        hi
+    } else {
+        edge(at(last), at(last + 1))
+    };
+    Some((low, high))
 }
 
 fn check_taus(taus: &[f64]) -> Result<(), PhantomFitError> {
@@ -1157,6 +1223,7 @@ fn finish(
     thickness_fitted: bool,
     thickness_note: Option<String>,
     interrupted: bool,
+    thickness_range_mm: (f64, f64),
 ) -> Result<FitReport, PhantomFitError> {
     let bases: Vec<Basis> = recordings
         .iter()
@@ -1198,7 +1265,10 @@ fn finish(
     let mut jtj = DMatrix::<f64>::zeros(n_params, n_params);
     let mut offset = 0;
     let surface_step_mm = 1e-3;
-    let thickness_step = thickness * 1e-2;
+    // A central difference inside the range the contact law accepts.
+    let thickness_step = (thickness * 1e-2)
+        .min(0.45 * (thickness - thickness_range_mm.0))
+        .min(0.45 * (thickness_range_mm.1 - thickness));
     let thickness_columns: Option<Vec<Vec<f64>>> = if thickness_fitted {
         let mut cols = Vec::new();
         for ((rec, tip), &z) in recordings.iter().zip(tips).zip(surfaces) {
