@@ -347,6 +347,7 @@ impl TrialRunner for Scripted {
             surface_residual_n: None,
             detected_contact_z_mm: None,
             surface_error_mm: None,
+            site_offset_mm: None,
             duration_s: 1.0,
             trace_hash: None,
             series: Series {
