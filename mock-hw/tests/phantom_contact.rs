@@ -9,10 +9,8 @@ use mock_hw::phantom::{
 
 /// These tests pin the closed-form surrogate law (`contact = "surrogate"`, `docs/physics.md`
 /// §2.2–§3); the finite-element law is held to its tables in `phantom_fe.rs`.
-fn surrogate_phantom(
-    config: mock_hw::phantom::PhantomConfig,
-) -> Result<mock_hw::phantom::Phantom, mock_hw::phantom::PhantomConfigError> {
-    mock_hw::phantom::Phantom::new(config.surrogate())
+fn surrogate_phantom(config: PhantomConfig) -> Result<Phantom, PhantomConfigError> {
+    Phantom::new(config.surrogate())
 }
 
 /// The relaxing material (the nherzig SLS), for the tests of the hereditary law.

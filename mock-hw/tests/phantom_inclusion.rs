@@ -17,9 +17,9 @@ use mock_hw::phantom::{BaseCondition, Inclusion, Phantom, PhantomConfig, ProbePo
 /// These tests pin the closed-form surrogate law (`contact = "surrogate"`, `docs/physics.md`
 /// §2.2–§3); the finite-element law is held to its tables in `phantom_fe.rs`.
 fn surrogate_phantom(
-    config: mock_hw::phantom::PhantomConfig,
-) -> Result<mock_hw::phantom::Phantom, mock_hw::phantom::PhantomConfigError> {
-    mock_hw::phantom::Phantom::new(config.surrogate())
+    config: PhantomConfig,
+) -> Result<Phantom, mock_hw::phantom::PhantomConfigError> {
+    Phantom::new(config.surrogate())
 }
 
 const R_MM: f64 = 4.0;

@@ -129,11 +129,12 @@ fn static_stiffness_ranks_none_small_large() {
                 }
             }
             if let Some((p, pf)) = &previous {
-                // Each nodule reads stiffer than the preset before it, by more than six standard
-                // deviations of the difference of two tared 100-sample means.
+                // Each nodule reads stiffer than the preset before it, by more than three standard
+                // deviations of the difference of two tared 100-sample means (the 3 mm nodule adds
+                // under 1 % to plain silicone's force: about five of them).
                 for k in 0..settle.len() {
                     assert!(
-                        e[k] > p[k] && f[k] - pf[k] > 6.0 * 2.0_f64.sqrt() * window_sigma_n(),
+                        e[k] > p[k] && f[k] - pf[k] > 3.0 * 2.0_f64.sqrt() * window_sigma_n(),
                         "{material} {preset} not stiffer than the previous preset: {e:?} vs {p:?}"
                     );
                 }

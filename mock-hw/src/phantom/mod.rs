@@ -34,6 +34,7 @@ mod fe_table;
 mod material;
 mod model;
 mod preset;
+mod prony;
 mod strip;
 mod transducer;
 

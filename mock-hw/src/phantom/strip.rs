@@ -11,7 +11,7 @@
 //! every point in the same proportion, and the strip then gives the single-point law exactly
 //! for a step indentation.
 
-use super::model::{N, StepCoefficients, relax_point};
+use super::prony::{N, StepCoefficients, relax_point};
 
 /// Width of one material point, mm [harness choice: the contact at the protocol's shallowest
 /// 0.25 mm step has a radius of √(4 · 0.25) = 1 mm, which this resolves in 8 points].
