@@ -394,19 +394,27 @@ impl FeLaw {
         if !(THICKNESS_MM[0]..=THICKNESS_MM[1]).contains(&h) {
             return Err(outside("block.thickness_mm".into(), h, "20–40 mm"));
         }
-        // The strain whose homogeneous curves cover h: the asked one, else small strain.
-        let covers = |strain: Strain| -> bool {
-            let has = |h_mm| t.homogeneous_g(strain, h_mm).is_some();
-            (has(THICKNESS_MM[0]) && has(THICKNESS_MM[1])) || has(h)
+        // The small-strain curve at h (from the two tabulated thicknesses), then the asked
+        // strain: its own curve where it covers h, else the small-strain curve at h times the
+        // asked strain's ratio to small strain at the one tabulated thickness it has
+        // [harness choice: continuous in h].
+        let small =
+            Span::new(t, Strain::Small, h).mix(|h_mm| t.homogeneous_g(Strain::Small, h_mm))?;
+        let has = |s: Strain, h_mm: f64| t.homogeneous_g(s, h_mm).is_some();
+        let g = if strain == Strain::Small {
+            small
+        } else if has(strain, h) || THICKNESS_MM.iter().all(|&x| has(strain, x)) {
+            Span::new(t, strain, h).mix(|h_mm| t.homogeneous_g(strain, h_mm))?
+        } else if let Some((own, base)) = THICKNESS_MM.iter().rev().find_map(|&x| {
+            Some((
+                t.homogeneous_g(strain, x)?,
+                t.homogeneous_g(Strain::Small, x)?,
+            ))
+        }) {
+            core::array::from_fn(|j| small[j] * own[j] / base[j])
+        } else {
+            small
         };
-        let s = [strain, Strain::Small]
-            .into_iter()
-            .find(|&s| covers(s))
-            .ok_or_else(|| PhantomConfigError::FeTableMissing {
-                what: format!("no homogeneous curve for h = {h} mm"),
-            })?;
-        let span = Span::new(t, s, h);
-        let g = span.mix(|h_mm| t.homogeneous_g(s, h_mm))?;
         let mut nodules = Vec::with_capacity(config.inclusions.len());
         for (i, inc) in config.inclusions.iter().enumerate() {
             nodules.push(nodule_term(t, i, inc, strain, h)?);
