@@ -10,9 +10,9 @@ use palpate::sim::world::WorldConfig;
 const DEPTHS_MM: [f64; 7] = [0.75, 1.0, 1.25, 1.5, 2.0, 3.0, 5.0];
 
 /// True indentations up to which the default phantom follows Hertz up to a factor that stays within
-/// ±10 % of its mean: its law is Hertz times g(d) = √(1 + d/(λR))·(1 + 1.133χ + 1.283χ² + …) with
-/// χ = √(R·d)/h (the large-strain blend and the bonded base, `docs/physics.md` §2.2–2.3), and g
-/// rises from 1.04 at 0.25 mm to 1.21 at 2.6 mm (R = 4 mm, λ = 3, h = 40 mm).
+/// ±10 % of its mean: its law is the finite-element reference (`docs/physics.md` §2.2–2.3), whose
+/// force over Hertz's falls from 0.98 at 0.25 mm to 0.95 at 2.6 mm (large strain, bonded 40 mm
+/// layer, R = 4 mm).
 const HERTZ_RANGE_MM: f64 = 2.6;
 
 #[test]
@@ -45,11 +45,11 @@ fn stiffness_from_the_fitted_surface_is_flat_and_the_surface_is_found() {
             "{e:.2} kPa at {:.2} mm is not within ±10 % of {mean:.2}",
             p.true_depth_mm
         );
-        // And it reads the material: the modulus, times at most g(2.6 mm) ≈ 1.21 and the robot's
-        // ±0.08 mm repeatability at shallow depth.
+        // And it reads the material: the modulus, times the reference's 0.95–0.99 of Hertz and
+        // the robot's ±0.08 mm repeatability (±12 % in the index at 1 mm).
         let ratio = e / elastic_homogeneous().block.modulus_kpa;
         assert!(
-            (0.95..=1.3).contains(&ratio),
+            (0.83..=1.12).contains(&ratio),
             "E/E_true = {ratio:.3} at {p:?}"
         );
     }
