@@ -183,3 +183,27 @@ pub(super) fn finish(
     let _ = std::io::stdout().flush();
     code
 }
+
+/// A Ctrl-C handler on the async runtime: the first Ctrl-C sets `stop` and prints `message` (the
+/// command then ends with what it has), a second one exits at once. Installed now, before the
+/// work starts; awaited on the runtime's workers.
+pub(crate) fn on_interrupt(
+    stop: &std::sync::Arc<std::sync::atomic::AtomicBool>,
+    message: &'static str,
+) {
+    let Ok(handle) = tokio::runtime::Handle::try_current() else {
+        return;
+    };
+    let stop = std::sync::Arc::clone(stop);
+    let mut sig = {
+        let _entered = handle.enter();
+        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok()
+    };
+    handle.spawn(async move {
+        crate::rt::bench::interrupt(&mut sig).await;
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        eprintln!("{message}");
+        crate::rt::bench::interrupt(&mut sig).await;
+        std::process::exit(exit::INTERRUPTED);
+    });
+}

@@ -358,28 +358,6 @@ fn parse_taus(text: &str) -> Result<Vec<f64>, String> {
         .collect()
 }
 
-/// A Ctrl-C handler: the first Ctrl-C sets `stop` (the fit ends with what it has), a second one
-/// exits at once.
-fn on_interrupt(stop: &Arc<AtomicBool>) {
-    let Ok(handle) = tokio::runtime::Handle::try_current() else {
-        return;
-    };
-    let stop = Arc::clone(stop);
-    let mut sig = {
-        let _entered = handle.enter();
-        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok()
-    };
-    handle.spawn(async move {
-        crate::rt::bench::interrupt(&mut sig).await;
-        stop.store(true, Ordering::SeqCst);
-        eprintln!(
-            "palpate phantom fit: interrupted: reporting the best parameters so far (Ctrl-C again to quit at once)"
-        );
-        crate::rt::bench::interrupt(&mut sig).await;
-        std::process::exit(exit::INTERRUPTED);
-    });
-}
-
 fn fit_error_code(e: &PhantomFitError) -> i32 {
     match e {
         PhantomFitError::Io { .. } => exit::ERROR,
@@ -417,7 +395,10 @@ fn fit(
         ..FitOptions::default()
     };
     let stop = Arc::new(AtomicBool::new(false));
-    on_interrupt(&stop);
+    super::common::on_interrupt(
+        &stop,
+        "palpate phantom fit: interrupted: reporting the best parameters so far (Ctrl-C again to quit at once)",
+    );
     let spinner = Spinner::new(json);
     let progress = |text: &str| spinner.message(text.to_owned());
     let result = phantomfit::fit_files(recordings, &options, &progress, &|| {

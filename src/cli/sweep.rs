@@ -147,29 +147,6 @@ fn conclude(report: &SweepReport, files: &[&Path], wall_s: f64, threads: usize, 
     code
 }
 
-/// A Ctrl-C handler on the async runtime: the first Ctrl-C sets `stop` (no trial starts after
-/// it; what finished is written), a second one exits at once.
-fn on_interrupt(stop: &Arc<AtomicBool>) {
-    let Ok(handle) = tokio::runtime::Handle::try_current() else {
-        return;
-    };
-    let stop = Arc::clone(stop);
-    // Installed now, before any trial runs; awaited on the runtime's workers.
-    let mut sig = {
-        let _entered = handle.enter();
-        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok()
-    };
-    handle.spawn(async move {
-        crate::rt::bench::interrupt(&mut sig).await;
-        stop.store(true, Ordering::SeqCst);
-        eprintln!(
-            "palpate sweep: interrupted: finishing the trials under way, then writing what finished (Ctrl-C again to quit at once)"
-        );
-        crate::rt::bench::interrupt(&mut sig).await;
-        std::process::exit(exit::INTERRUPTED);
-    });
-}
-
 fn sweep_error_code(e: &SweepError) -> i32 {
     match e {
         SweepError::ThreadPool { .. } | SweepError::Io { .. } | SweepError::Figure(_) => {
@@ -233,7 +210,10 @@ pub(super) fn sweep(args: &SweepArgs, json: bool) -> i32 {
         }
     };
     let stop = Arc::new(AtomicBool::new(false));
-    on_interrupt(&stop);
+    super::common::on_interrupt(
+        &stop,
+        "palpate sweep: interrupted: finishing the trials under way, then writing what finished (Ctrl-C again to quit at once)",
+    );
     let started = Instant::now();
     let result = sweep::run(&options, &progress, &|| stop.load(Ordering::Relaxed));
     let wall_s = started.elapsed().as_secs_f64();
