@@ -4,7 +4,7 @@
 # Usage:
 #   scripts/mutants.sh [-p PACKAGE] [-n SHARDS] [-o OUT_DIR] [-- CARGO_MUTANTS_ARGS...]
 #
-#   -p PACKAGE  crate to mutate (default: controller; e.g. adapters)
+#   -p PACKAGE  crate to mutate (default: palpate-controller; e.g. palpate-adapters)
 #   -n SHARDS   shards run side by side, one cargo-mutants job each (default: 2, one per core)
 #   -o OUT_DIR  where the shard copies and results go (default: target/mutants-run)
 #   -t TARGET   the built target directory each shard starts from (default: ./target). A
@@ -42,7 +42,7 @@ set -euo pipefail
 
 main() {
 
-package=controller
+package=palpate-controller
 shards=2
 root=$(cd "$(dirname "$0")/.." && pwd)
 out="$root/target/mutants-run"

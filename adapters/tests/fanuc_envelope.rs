@@ -2,7 +2,7 @@
 //! a target on a limit is allowed and one beyond it is refused, and `contains` states the same
 //! position rules as `check`.
 
-use adapters::fanuc::{Envelope, EnvelopeError, Pose};
+use palpate_adapters::fanuc::{Envelope, EnvelopeError, Pose};
 
 fn at(x_mm: f32, y_mm: f32, z_mm: f32) -> Pose {
     Pose::new(x_mm, y_mm, z_mm, 180.0, 0.0, 0.0)

@@ -3,9 +3,9 @@
 
 use std::time::Duration;
 
-use adapters::fanuc::envelope::EnvelopeError;
-use adapters::fanuc::link::{Event, Fault, Link, LinkConfig, MoveError, Port};
-use adapters::fanuc::wire::{
+use palpate_adapters::fanuc::envelope::EnvelopeError;
+use palpate_adapters::fanuc::link::{Event, Fault, Link, LinkConfig, MoveError, Port};
+use palpate_adapters::fanuc::wire::{
     Body, CartMoveReply, CartState, CommType, Decoder, Frame, Heartbeat, JointPosition,
     JointTrajPt, MotionDone, MotionResult, Ping, Pose, RejectReason, Reset, RobotMode, RobotStatus,
     SEQ_STOP_TRAJECTORY, Termination, TriState, WireError, msg_type,
@@ -588,7 +588,7 @@ fn rearm_after_latch_keeps_sequence_and_refused_reset_stays_latched() {
         .expect("RESET");
     assert!(matches!(
         link.arm(ms(31)),
-        Err(adapters::fanuc::link::ArmError::InProgress)
+        Err(palpate_adapters::fanuc::link::ArmError::InProgress)
     ));
     feed(
         &mut link,

@@ -1,7 +1,7 @@
 //! Fanuc simple_message codec: REP-I0006 vectors, pinned hex of every message, the layout table,
 //! round trips, fragmentation and hostile bytes.
 
-use adapters::fanuc::wire::{
+use palpate_adapters::fanuc::wire::{
     Body, CartMove, CartMoveReply, CartState, CommType, Decoder, Frame, Heartbeat, JointPosition,
     JointTrajPt, LAYOUTS, MotionDone, MotionResult, Ping, Pose, RejectReason, ReplyCode, Reset,
     RobotMode, RobotStatus, Termination, TriState, WireError, decode_frame, layout_table_markdown,
@@ -336,7 +336,7 @@ fn fatal_lengths_are_typed_and_sticky() {
             100_000,
             WireError::LengthTooLarge {
                 length: 100_000,
-                max: adapters::fanuc::wire::MAX_LENGTH,
+                max: palpate_adapters::fanuc::wire::MAX_LENGTH,
             },
         ),
     ] {

@@ -1,10 +1,12 @@
 //! The box's XML pages: parsing `netftapi2.xml` into the active configuration, and writing both
 //! pages as the box serves them.
 
-use adapters::netft::config::{
+use palpate_adapters::netft::config::{
     ConfigError, ConfigSource, Netftapi2Page, NetftcalapiPage, parse_netftapi2,
 };
-use adapters::netft::wire::{AngleUnit, DistanceUnit, ForceUnit, Scaling, Status, TorqueUnit};
+use palpate_adapters::netft::wire::{
+    AngleUnit, DistanceUnit, ForceUnit, Scaling, Status, TorqueUnit,
+};
 use proptest::prelude::*;
 
 const PAGE: &str = "<?xml version=\"1.0\"?>\r\n<netft><runstat>0x80010000</runstat><runrate>7000</runrate>\

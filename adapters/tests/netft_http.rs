@@ -1,11 +1,11 @@
 //! The box's HTTP request targets: the XML pages' `?index=` and the settings CGI pages, written and
 //! read back.
 
-use adapters::netft::http::{
+use palpate_adapters::netft::http::{
     CgiPage, CgiRequest, CommParam, ConfigParam, MonconParam, Request, RequestError, SettingParam,
     encode_query, parse_query,
 };
-use adapters::netft::wire::{ForceUnit, TorqueUnit};
+use palpate_adapters::netft::wire::{ForceUnit, TorqueUnit};
 use proptest::prelude::*;
 
 fn decode(target: &str) -> Result<Request, RequestError> {

@@ -3,8 +3,8 @@
 use std::collections::HashSet;
 use std::time::Duration;
 
-use adapters::netft::link::{Event, Fault, FaultKind, Link, LinkConfig, LinkState, Order};
-use adapters::netft::wire::{self, RdtCommand, RdtRecord, RdtRequest, Status};
+use palpate_adapters::netft::link::{Event, Fault, FaultKind, Link, LinkConfig, LinkState, Order};
+use palpate_adapters::netft::wire::{self, RdtCommand, RdtRecord, RdtRequest, Status};
 use proptest::prelude::*;
 
 const MS: Duration = Duration::from_millis(1);

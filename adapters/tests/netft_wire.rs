@@ -1,6 +1,6 @@
 //! Net F/T wire codec: pinned hex vectors (insta), round trips and hostile bytes (proptest).
 
-use adapters::netft::wire::{
+use palpate_adapters::netft::wire::{
     self, AngleUnit, CalInfo, DistanceUnit, ForceUnit, RdtCommand, RdtRecord, RdtRequest,
     ReadFtReply, Scaling, Status, TcpCommand, TorqueUnit, WireError, WriteReply,
 };

@@ -1,4 +1,4 @@
-//! `cargo bench -p controller`: prints controller throughput.
+//! `cargo bench -p palpate-controller`: prints controller throughput.
 //!
 //! "Controller iterations" = one `handle` call followed by draining `poll()` until `None`, i.e. one turn of the
 //! run loop of the crate contract, on a trial in the autonomous loop (force samples at 1 kHz of virtual time, a
@@ -10,7 +10,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use controller::{
+use palpate_controller::{
     ArModel, ArSign, Command, Config, Controller, Event, Input, Mode, Output, Phase, Timestamp,
     hertz_modulus_kpa,
 };

@@ -36,7 +36,7 @@
 //! to a different size.
 //!
 //! ```
-//! use controller::{Config, Controller, Mode, Output, Timestamp};
+//! use palpate_controller::{Config, Controller, Mode, Output, Timestamp};
 //! let mut c = Controller::new(Config::default(), Mode::Static, Timestamp::ZERO).unwrap();
 //! while let Some(out) = c.poll() {
 //!     if let Output::Command(cmd) = out { /* send cmd to the robot */ let _ = cmd; }

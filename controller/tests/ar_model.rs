@@ -1,8 +1,8 @@
 //! The AR force model through its public API: the innovation noise has the configured spread and is
 //! reproducible from the seed, σ = 0 draws nothing, and re-discretisation maps every pole z to z^ratio.
 
-use controller::ar::{ArModel, ArSign, polynomial_roots, resample_a_poly};
-use controller::{ArError, Config, Controller, Mode, Timestamp};
+use palpate_controller::ar::{ArModel, ArSign, polynomial_roots, resample_a_poly};
+use palpate_controller::{ArError, Config, Controller, Mode, Timestamp};
 
 const PAPER: [f64; 3] = [1.0, -1.706, 0.721];
 

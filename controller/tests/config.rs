@@ -1,7 +1,7 @@
 //! Config defaults are the paper's values, every validation error names its field and range, serde refuses
 //! unknown fields, and `Controller::new` refuses what `validate` refuses.
 
-use controller::{ArSign, Config, ConfigError, Controller, LateralRange, Mode, Timestamp};
+use palpate_controller::{ArSign, Config, ConfigError, Controller, LateralRange, Mode, Timestamp};
 
 fn field_of(e: &ConfigError) -> String {
     match e {
@@ -443,7 +443,7 @@ fn the_ar_model_is_resampled_only_when_the_periods_differ() {
     assert_eq!(same.c().to_bits(), 0.01f64.to_bits());
     c.autonomous.iteration_ms = 240.0;
     let slower = c.ar_model().unwrap_or_else(|e| panic!("{e}"));
-    let level = |m: &controller::ArModel| m.c() * m.dc_gain().unwrap_or(f64::NAN);
+    let level = |m: &palpate_controller::ArModel| m.c() * m.dc_gain().unwrap_or(f64::NAN);
     assert!((level(&slower) - level(&same)).abs() < 1e-9);
     assert!((slower.phi()[1] + 0.721f64.powi(2)).abs() < 1e-9);
 }

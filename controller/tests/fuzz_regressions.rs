@@ -8,7 +8,7 @@
 //! bound only then). What the controller must still do for such a driver — end at its first call
 //! after the deadline, safely, with a retract, and never emit after `Finished` — is pinned here.
 
-use controller::{
+use palpate_controller::{
     Command, Config, Controller, EndReason, Event, Input, Mode, MoveKind, Output, Timestamp,
 };
 

@@ -6,7 +6,7 @@
 //! is commanded (acknowledging it at once, or not at all), and a sensor that samples once per millisecond.
 //! Unlike `common::run` it lets a test stop anywhere and inject one input of its choice.
 
-use controller::{
+use palpate_controller::{
     ArFeedback, Command, Config, Controller, DepthReference, EndReason, Event, Input,
     IterationRecord, Mode, MoveKind, Outcome, Output, Phase, Timestamp, Warning,
 };

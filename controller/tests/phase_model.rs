@@ -4,7 +4,9 @@
 
 mod common;
 
-use controller::{Command, Config, Controller, Input, Mode, MoveKind, Output, Phase, Timestamp};
+use palpate_controller::{
+    Command, Config, Controller, Input, Mode, MoveKind, Output, Phase, Timestamp,
+};
 use proptest::prelude::*;
 use proptest::test_runner::Config as ProptestConfig;
 use proptest_state_machine::{ReferenceStateMachine, StateMachineTest, prop_state_machine};

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{SampleFault, World, cases, check_trace, run};
-use controller::{
+use palpate_controller::{
     ArFeedback, Config, DepthReference, Event, LateralAxis, LateralRange, Mode, Output,
     SurfaceSource,
 };
@@ -186,7 +186,7 @@ proptest! {
         prop_assert!(check_trace(&cfg, mode, &trace).is_ok(), "{:?}", check_trace(&cfg, mode, &trace));
         let outcome = trace.outcome();
         prop_assert!(
-            matches!(outcome.as_ref().map(|o| &o.reason), Some(controller::EndReason::MaxDuration)),
+            matches!(outcome.as_ref().map(|o| &o.reason), Some(palpate_controller::EndReason::MaxDuration)),
             "{outcome:?}"
         );
         prop_assert!(outcome.is_some_and(|o| o.summary.iterations > 0));
@@ -207,7 +207,7 @@ proptest! {
             Output::Event(Event::SurfaceEstimated { estimate, .. }) => Some(*estimate),
             _ => None,
         });
-        let completed = trace.outcome().is_some_and(|o| o.reason == controller::EndReason::StaticComplete);
+        let completed = trace.outcome().is_some_and(|o| o.reason == palpate_controller::EndReason::StaticComplete);
         if let (Some(e), true) = (estimate, completed) {
             prop_assert_eq!(e.source, SurfaceSource::Fitted);
             prop_assert!((e.z_mm - w.surface_z_mm).abs() < 0.01, "fit {} vs true {}", e.z_mm, w.surface_z_mm);

@@ -4,7 +4,7 @@
 mod common;
 
 use common::{SampleFault, World, run};
-use controller::{
+use palpate_controller::{
     ArFeedback, Command, Config, Controller, EndReason, Event, Input, Mode, MoveKind, Output,
     Timestamp, Warning,
 };
@@ -222,7 +222,7 @@ fn early_timeout_is_a_no_op() {
     c.handle_timeout(Timestamp::from_nanos(d.as_nanos() - 1));
     assert!(drain(&mut c).is_empty());
     assert_eq!(c.poll_timeout(), deadline);
-    assert_eq!(c.phase(), controller::Phase::MovingToStart);
+    assert_eq!(c.phase(), palpate_controller::Phase::MovingToStart);
 }
 
 #[test]

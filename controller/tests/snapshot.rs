@@ -6,8 +6,8 @@
 mod common;
 
 use common::{World, run};
-use controller::{Config, Mode, Output};
 use insta::internals::Content;
+use palpate_controller::{Config, Mode, Output};
 use serde::Serialize;
 
 /// Round every float at any depth to 4 decimals (insta's `rounded_redaction` stops at the first matching node).

@@ -1,7 +1,7 @@
 //! Fanuc loopback figures: CART_MOVE request → CART_MOVE_REPLY round trip over TCP on 127.0.0.1 and
 //! over a pty (p50/p99), and simple_message decode throughput (msgs/s).
 //!
-//! Run: `cargo bench -p mock-hw --bench fanuc_loopback`.
+//! Run: `cargo bench -p palpate-mock-hw --bench fanuc_loopback`.
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
@@ -12,7 +12,7 @@ use adapters::fanuc::transport::FanucClient;
 use adapters::fanuc::wire::{
     Body, CartMove, CartState, Decoder, Frame, Heartbeat, Pose, RobotStatus, Termination,
 };
-use mock_hw::robot::{FaultKnobs, RobotConfig, RobotServer, spawn_pty, spawn_tcp};
+use palpate_mock_hw::robot::{FaultKnobs, RobotConfig, RobotServer, spawn_pty, spawn_tcp};
 
 const MOVES: usize = 400;
 

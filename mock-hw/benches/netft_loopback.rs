@@ -2,7 +2,7 @@
 //! mock, unbuffered and buffered, and the latency from the mock's send to the sample being
 //! visible to a consumer (p50/p99).
 //!
-//! Run: `cargo bench -p mock-hw --bench netft_loopback` (set `NETFT_BENCH_SECS` to change the
+//! Run: `cargo bench -p palpate-mock-hw --bench netft_loopback` (set `NETFT_BENCH_SECS` to change the
 //! length of each step, default 2).
 
 use std::net::{IpAddr, Ipv4Addr};
@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use adapters::netft::link::LinkConfig;
 use adapters::netft::transport::{NetFtStream, TransportConfig};
 use adapters::netft::wire::{RdtCommand, RdtRequest};
-use mock_hw::netft::{ConstantWrench, MockNetFt, MockPorts, NetFtOptions};
+use palpate_mock_hw::netft::{ConstantWrench, MockNetFt, MockPorts, NetFtOptions};
 
 struct Ingest {
     offered_hz: u32,

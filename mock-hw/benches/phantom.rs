@@ -1,11 +1,11 @@
 //! Phantom and transducer throughput. Prints force evaluations per second and the phantom time
 //! of a full 60 s trial at 1 kHz, in the relaxing `tissue` material (the dearer path: the default
-//! `silicone` skips the relaxation update). Run: `cargo bench -p mock-hw --bench phantom`.
+//! `silicone` skips the relaxation update). Run: `cargo bench -p palpate-mock-hw --bench phantom`.
 
 use std::hint::black_box;
 use std::time::Instant;
 
-use mock_hw::phantom::{
+use palpate_mock_hw::phantom::{
     Load, Material, Phantom, Preset, ProbePosition, Transducer, TransducerConfig,
 };
 

@@ -9,7 +9,9 @@ use adapters::fanuc::transport::FanucClient;
 use adapters::fanuc::wire::{
     Body, CartMove, Decoder, Frame, Pose, RejectReason, ReplyCode, Termination,
 };
-use mock_hw::robot::{FaultKnobs, RobotConfig, RobotServer, Trapezoid, spawn_pty, spawn_tcp};
+use palpate_mock_hw::robot::{
+    FaultKnobs, RobotConfig, RobotServer, Trapezoid, spawn_pty, spawn_tcp,
+};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::time::{Instant, timeout};
 

@@ -9,8 +9,12 @@ use adapters::fanuc::wire::{
     Body, CartMove, CommType, Decoder, Frame, Pose, RejectReason, ReplyCode, Reset, Termination,
     msg_type,
 };
-use mock_hw::robot::model::{ALARM_MOTN_017_LIMIT, ALARM_SRVO_001_ESTOP, ALARM_SRVO_050_COLLISION};
-use mock_hw::robot::{AlarmMidMove, FaultKnobs, Output, Pair, RobotConfig, RobotModel, Trapezoid};
+use palpate_mock_hw::robot::model::{
+    ALARM_MOTN_017_LIMIT, ALARM_SRVO_001_ESTOP, ALARM_SRVO_050_COLLISION,
+};
+use palpate_mock_hw::robot::{
+    AlarmMidMove, FaultKnobs, Output, Pair, RobotConfig, RobotModel, Trapezoid,
+};
 
 const ONE_WAY: Duration = Duration::from_millis(1);
 

@@ -8,7 +8,9 @@ use adapters::netft::link::{Event, Fault, FaultKind, LinkConfig};
 use adapters::netft::transport::{self, NetFtStream, TransportConfig};
 use adapters::netft::wire::{RdtCommand, RdtRequest};
 use adapters::netft::{DeviceConfig, Scaling};
-use mock_hw::netft::{ConstantWrench, FaultOptions, MockNetFt, MockPorts, NetFtOptions, Window};
+use palpate_mock_hw::netft::{
+    ConstantWrench, FaultOptions, MockNetFt, MockPorts, NetFtOptions, Window,
+};
 use tokio::time::timeout;
 
 const MS: Duration = Duration::from_millis(1);

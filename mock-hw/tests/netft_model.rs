@@ -9,7 +9,7 @@ use adapters::netft::link::{Event, Fault, Link, LinkConfig, LinkState};
 use adapters::netft::wire::{
     self, CalInfo, RdtCommand, RdtRequest, ReadFtReply, Status, TcpCommand, WriteReply,
 };
-use mock_hw::netft::{
+use palpate_mock_hw::netft::{
     ConstantWrench, FaultOptions, ForceSource, NetFtBox, NetFtOptions, ScriptedProfile, Window,
     rounded_rate_hz,
 };
@@ -794,7 +794,7 @@ proptest::proptest! {
 /// What one box put out: every datagram with the time it was polled at, and its counters.
 type Run = (
     Vec<(Duration, SocketAddr, Vec<u8>)>,
-    mock_hw::netft::Injected,
+    palpate_mock_hw::netft::Injected,
 );
 
 /// Polls `m` through `ops` (requests, waits) and returns what it put out.

@@ -1,6 +1,6 @@
 //! Unit tests of the phantom contact law against closed forms and the reference tables.
 
-use mock_hw::phantom::{
+use palpate_mock_hw::phantom::{
     BaseCondition, ContactWrench, DEFAULT_BACKGROUND_MODULUS_KPA,
     ECOFLEX_00_10_THINNER_37_5_MODULUS_KPA, ECOFLEX_00_30_MODULUS_KPA, Inclusion, Material,
     Phantom, PhantomConfig, PhantomConfigError, Preset, ProbePosition, SLS_RELAXATION_FRACTION,

@@ -5,7 +5,7 @@
 //!
 //! Run with `-- --nocapture` to see every case's error.
 
-use mock_hw::phantom::{
+use palpate_mock_hw::phantom::{
     ContactModel, Inclusion, Material, Phantom, PhantomConfig, ProbePosition, reference_curve,
 };
 
@@ -304,7 +304,7 @@ fn a_phantom_outside_the_tables_is_refused_naming_the_field() {
     );
     c.contact = ContactModel::Surrogate;
     assert!(Phantom::new(c).is_ok());
-    let mut c = mock_hw::phantom::Preset::Nodule9.phantom_config();
+    let mut c = palpate_mock_hw::phantom::Preset::Nodule9.phantom_config();
     c.inclusions[0].top_depth_mm = 3.0;
     let e = Phantom::new(c).unwrap_err().to_string();
     assert!(e.contains("inclusions[0].top_depth_mm"), "{e}");

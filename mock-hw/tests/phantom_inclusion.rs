@@ -12,13 +12,13 @@
 //!
 //! Coefficients as implemented in `jlopezalo/PyFMRheo`, `pyafmrheo/models/bec.py`.
 
-use mock_hw::phantom::{BaseCondition, Inclusion, Phantom, PhantomConfig, ProbePosition};
+use palpate_mock_hw::phantom::{BaseCondition, Inclusion, Phantom, PhantomConfig, ProbePosition};
 
 /// These tests pin the closed-form surrogate law (`contact = "surrogate"`, `docs/physics.md`
 /// §2.2–§3); the finite-element law is held to its tables in `phantom_fe.rs`.
 fn surrogate_phantom(
     config: PhantomConfig,
-) -> Result<Phantom, mock_hw::phantom::PhantomConfigError> {
+) -> Result<Phantom, palpate_mock_hw::phantom::PhantomConfigError> {
     Phantom::new(config.surrogate())
 }
 

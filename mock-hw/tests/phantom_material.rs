@@ -1,7 +1,7 @@
 //! The named phantom materials: names, the constructor a preset builds its phantom with, and each
 //! material's relaxation against the constants it cites (`docs/physics.md` §2.1, §3.1, §4.1).
 
-use mock_hw::phantom::{
+use palpate_mock_hw::phantom::{
     ECOFLEX_00_10_MODULUS_KPA, ECOFLEX_00_10_MODULUS_SD_KPA, ECOFLEX_00_10_PRONY_G,
     ECOFLEX_00_10_PRONY_TAU_S, ECOFLEX_00_10_THINNER_37_5_MODULUS_KPA,
     ECOFLEX_00_10_THINNER_37_5_MODULUS_SD_KPA, Material, ParseMaterialError, Phantom,

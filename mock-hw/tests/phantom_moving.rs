@@ -1,7 +1,7 @@
 //! Relaxation under a moving contact (`docs/physics.md` §4.4): the strip of material points
 //! against the single shared history.
 
-use mock_hw::phantom::{
+use palpate_mock_hw::phantom::{
     ContactModel, Material, MovingContact, Phantom, PhantomConfig, ProbePosition,
 };
 

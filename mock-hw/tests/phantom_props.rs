@@ -1,7 +1,7 @@
 //! Property tests of the phantom physics and the transducer (>= 1000 cases each, more if
 //! `PROPTEST_CASES` asks for more).
 
-use mock_hw::phantom::{
+use palpate_mock_hw::phantom::{
     BaseCondition, Inclusion, Load, Material, Phantom, PhantomConfig, Preset, ProbePosition,
     PronyTerm, SensorRange, Transducer, TransducerConfig, Viscoelastic,
 };
@@ -11,7 +11,7 @@ use proptest::prelude::*;
 /// §2.2–§3); the finite-element law is held to its tables in `phantom_fe.rs`.
 fn surrogate_phantom(
     config: PhantomConfig,
-) -> Result<Phantom, mock_hw::phantom::PhantomConfigError> {
+) -> Result<Phantom, palpate_mock_hw::phantom::PhantomConfigError> {
     Phantom::new(config.surrogate())
 }
 

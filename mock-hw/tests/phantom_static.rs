@@ -3,7 +3,7 @@
 //! ranking `none` < small nodules < large nodules and prints the tables quoted in
 //! `docs/physics.md` §7.
 
-use mock_hw::phantom::{
+use palpate_mock_hw::phantom::{
     Load, Material, Phantom, Preset, ProbePosition, SLS_RELAXATION_FRACTION, SLS_RELAXATION_TIME_S,
     SampleClock, Transducer, TransducerConfig, Viscoelastic,
 };
@@ -344,7 +344,7 @@ fn preset_snapshot() {
     #[derive(serde::Serialize)]
     struct Row {
         preset: Preset,
-        config: mock_hw::phantom::PhantomConfig,
+        config: palpate_mock_hw::phantom::PhantomConfig,
         /// Elastic step-response force at 1..6 mm on the site, N, rounded to µN.
         elastic_force_n: Vec<f64>,
     }

@@ -1,6 +1,6 @@
 //! Unit tests of the Nano17 transducer model.
 
-use mock_hw::phantom::{
+use palpate_mock_hw::phantom::{
     ContactWrench, Load, SampleClock, SensorRange, Transducer, TransducerConfig,
 };
 

@@ -7,7 +7,9 @@
 )]
 #![allow(unreachable_pub, reason = "test helper module, not a public API")]
 
-use controller::{Command, Config, Controller, Event, Input, Mode, MoveKind, Output, Timestamp};
+use palpate_controller::{
+    Command, Config, Controller, Event, Input, Mode, MoveKind, Output, Timestamp,
+};
 
 /// What happens to one force sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,7 +107,7 @@ impl Trace {
     }
 
     /// The outcome.
-    pub fn outcome(&self) -> Option<controller::Outcome> {
+    pub fn outcome(&self) -> Option<palpate_controller::Outcome> {
         self.outputs.iter().find_map(|(_, o)| match o {
             Output::Finished(out) => Some(out.clone()),
             _ => None,

@@ -19,13 +19,13 @@
 //! Every equation and constant, with its source, is in `docs/physics.md`.
 //!
 //! ```
-//! use mock_hw::phantom::{Phantom, Preset, ProbePosition};
+//! use palpate_mock_hw::phantom::{Phantom, Preset, ProbePosition};
 //!
 //! let mut phantom = Phantom::new(Preset::Nodule9.phantom_config())?;
 //! let probe = ProbePosition { x_mm: 0.0, y_mm: 0.0, depth_mm: 2.0 };
 //! let w = phantom.step(0.0, probe);
 //! assert!(w.fz_n > 0.0);
-//! # Ok::<(), mock_hw::phantom::PhantomConfigError>(())
+//! # Ok::<(), palpate_mock_hw::phantom::PhantomConfigError>(())
 //! ```
 
 mod config;
