@@ -9,6 +9,7 @@
 
 use controller::Mode;
 use mock_hw::phantom::Preset;
+use palpate::analysis::stats::{jitter_ms, latency_us};
 use palpate::host::trace::NullSink;
 use palpate::rt::cellconfig::CellConfig;
 use palpate::rt::embedded::{EmulatorAddrs, EmulatorOptions, Emulators};
@@ -66,16 +67,16 @@ fn main() {
         println!(
             "sample arrival -> robot command latency: n = {}, p50 = {} us, p99 = {} us, max = {} us (target p99 < 1000 us)",
             s.command_latency_us.len(),
-            f(s.latency_us(50.0)),
-            f(s.latency_us(99.0)),
-            f(s.latency_us(100.0)),
+            f(latency_us(s, 50.0)),
+            f(latency_us(s, 99.0)),
+            f(latency_us(s, 100.0)),
         );
         println!(
             "iteration-period jitter |T - {nominal} ms|: n = {}, p50 = {} ms, p99 = {} ms, max = {} ms (target p99 < 2 ms)",
             s.iteration_period_ms.len(),
-            s.jitter_ms(50.0, nominal).map_or_else(|| "-".into(), |v| format!("{v:.3}")),
-            s.jitter_ms(99.0, nominal).map_or_else(|| "-".into(), |v| format!("{v:.3}")),
-            s.jitter_ms(100.0, nominal).map_or_else(|| "-".into(), |v| format!("{v:.3}")),
+            jitter_ms(s, 50.0, nominal).map_or_else(|| "-".into(), |v| format!("{v:.3}")),
+            jitter_ms(s, 99.0, nominal).map_or_else(|| "-".into(), |v| format!("{v:.3}")),
+            jitter_ms(s, 100.0, nominal).map_or_else(|| "-".into(), |v| format!("{v:.3}")),
         );
         println!(
             "datagrams read: {}, largest drain batch: {}, longest gap between datagrams {:.1} ms, gaps > 10 ms: {}",

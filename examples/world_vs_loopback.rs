@@ -12,7 +12,7 @@
 //! also writes every trial's figures and the comparison as JSON.
 use mock_hw::phantom::Preset;
 use palpate::analysis::timing::{TrialTiming, compare, markdown_table};
-use palpate::rt::twin::{demo_cell, demo_world, loopback_pair, world_pair};
+use palpate::analysis::twin::{demo_cell, demo_world, loopback_pair, world_pair};
 
 fn line(side: &str, t: &TrialTiming) {
     let opt = |v: Option<f64>| v.map_or_else(|| "–".into(), |v| format!("{v:.1}"));

@@ -11,7 +11,7 @@
 
 use mock_hw::phantom::Preset;
 use palpate::analysis::timing::{compare, markdown_table};
-use palpate::rt::twin::{demo_cell, demo_world, loopback_pair, world_pair};
+use palpate::analysis::twin::{demo_cell, demo_world, loopback_pair, world_pair};
 
 /// The figures the world must predict. The sample-gap percentile is left out on purpose: it
 /// measures how the host schedules the emulator and the runner (a loaded machine shows

@@ -15,6 +15,7 @@ use controller::ar::polynomial_roots;
 use controller::{FitError, Root, Roots, fit_least_squares, fit_yule_walker};
 use serde::Serialize;
 
+use crate::rt::pb;
 use crate::rt::recording::topics;
 
 /// Most samples read from one file (a bound on memory: 24 h at 1 kHz is 86.4 M).
@@ -307,174 +308,6 @@ fn read_csv(path: &Path, bytes: &[u8], column: &str) -> Result<SeriesFile, FitAr
     })
 }
 
-/// A minimal protobuf reader: enough to walk a `FileDescriptorSet` and to pull one scalar field
-/// out of a message.
-pub(crate) mod pb {
-    /// One field of a message as it appears on the wire.
-    #[derive(Debug, Clone, Copy)]
-    pub(crate) enum Value<'a> {
-        Varint(u64),
-        Fixed64(u64),
-        Bytes(&'a [u8]),
-        Fixed32(u32),
-    }
-
-    fn varint(buf: &[u8], pos: &mut usize) -> Option<u64> {
-        let mut out = 0_u64;
-        for shift in (0..64).step_by(7) {
-            let b = *buf.get(*pos)?;
-            *pos += 1;
-            out |= u64::from(b & 0x7f) << shift;
-            if b & 0x80 == 0 {
-                return Some(out);
-            }
-        }
-        None
-    }
-
-    /// Every (field number, value) of a message, in order; `None` if it is malformed.
-    pub(crate) fn fields(buf: &[u8]) -> Option<Vec<(u64, Value<'_>)>> {
-        let mut pos = 0;
-        let mut out = Vec::new();
-        while pos < buf.len() {
-            let key = varint(buf, &mut pos)?;
-            let value = match key & 7 {
-                0 => Value::Varint(varint(buf, &mut pos)?),
-                1 => {
-                    let b: [u8; 8] = buf.get(pos..pos + 8)?.try_into().ok()?;
-                    pos += 8;
-                    Value::Fixed64(u64::from_le_bytes(b))
-                }
-                2 => {
-                    let len = usize::try_from(varint(buf, &mut pos)?).ok()?;
-                    let end = pos.checked_add(len)?;
-                    let b = buf.get(pos..end)?;
-                    pos = end;
-                    Value::Bytes(b)
-                }
-                5 => {
-                    let b: [u8; 4] = buf.get(pos..pos + 4)?.try_into().ok()?;
-                    pos += 4;
-                    Value::Fixed32(u32::from_le_bytes(b))
-                }
-                _ => return None,
-            };
-            out.push((key >> 3, value));
-        }
-        Some(out)
-    }
-
-    fn string(v: Value<'_>) -> Option<String> {
-        match v {
-            Value::Bytes(b) => std::str::from_utf8(b).ok().map(str::to_owned),
-            _ => None,
-        }
-    }
-
-    fn int(v: Value<'_>) -> Option<u64> {
-        match v {
-            Value::Varint(x) => Some(x),
-            _ => None,
-        }
-    }
-
-    /// A message type of a descriptor set: full name and its fields (name, number, type).
-    #[derive(Debug, Clone, PartialEq)]
-    pub(super) struct MessageType {
-        pub(super) full_name: String,
-        pub(super) fields: Vec<(String, u64, u64)>,
-    }
-
-    fn message_types(prefix: &str, descriptor: &[u8], out: &mut Vec<MessageType>) -> Option<()> {
-        let mut name = String::new();
-        let mut fields = Vec::new();
-        let mut nested = Vec::new();
-        for (number, value) in self::fields(descriptor)? {
-            match (number, value) {
-                (1, v) => name = string(v)?,
-                (2, Value::Bytes(f)) => {
-                    let (mut fname, mut fnum, mut ftype) = (String::new(), 0, 0);
-                    for (n, v) in self::fields(f)? {
-                        match n {
-                            1 => fname = string(v)?,
-                            3 => fnum = int(v)?,
-                            5 => ftype = int(v)?,
-                            _ => {}
-                        }
-                    }
-                    fields.push((fname, fnum, ftype));
-                }
-                (3, Value::Bytes(n)) => nested.push(n),
-                _ => {}
-            }
-        }
-        let full_name = if prefix.is_empty() {
-            name
-        } else {
-            format!("{prefix}.{name}")
-        };
-        for n in nested {
-            message_types(&full_name, n, out)?;
-        }
-        out.push(MessageType { full_name, fields });
-        Some(())
-    }
-
-    /// Every message type of a serialised `google.protobuf.FileDescriptorSet`.
-    pub(super) fn descriptor_set(buf: &[u8]) -> Option<Vec<MessageType>> {
-        let mut out = Vec::new();
-        for (number, value) in fields(buf)? {
-            let (1, Value::Bytes(file)) = (number, value) else {
-                continue;
-            };
-            let mut package = String::new();
-            let mut types = Vec::new();
-            for (n, v) in fields(file)? {
-                match (n, v) {
-                    (2, v) => package = string(v)?,
-                    (4, Value::Bytes(t)) => types.push(t),
-                    _ => {}
-                }
-            }
-            for t in types {
-                message_types(&package, t, &mut out)?;
-            }
-        }
-        Some(out)
-    }
-
-    /// The scalar field `number` of declared type `ty` (descriptor.proto's `Type`) as f64; the
-    /// proto3 default 0 when absent; `None` for a non-numeric type or a wire-type mismatch.
-    #[allow(
-        clippy::cast_precision_loss,
-        clippy::cast_possible_wrap,
-        clippy::cast_possible_truncation,
-        reason = "protobuf integer fields reinterpreted as their declared types, then widened to f64"
-    )]
-    pub(super) fn scalar(message: &[u8], number: u64, ty: u64) -> Option<f64> {
-        let mut out = Some(0.0);
-        for (n, v) in fields(message)? {
-            if n != number {
-                continue;
-            }
-            out = match (ty, v) {
-                (1, Value::Fixed64(b)) => Some(f64::from_bits(b)),
-                (2, Value::Fixed32(b)) => Some(f64::from(f32::from_bits(b))),
-                (3 | 5 | 14, Value::Varint(x)) => Some(x as i64 as f64),
-                (4 | 13, Value::Varint(x)) => Some(x as f64),
-                (8, Value::Varint(x)) => Some(if x == 0 { 0.0 } else { 1.0 }),
-                (6, Value::Fixed64(b)) => Some(b as f64),
-                (7, Value::Fixed32(b)) => Some(f64::from(b)),
-                (15, Value::Fixed32(b)) => Some(f64::from(b as i32)),
-                (16, Value::Fixed64(b)) => Some(b as i64 as f64),
-                (17 | 18, Value::Varint(x)) => Some(((x >> 1) as i64 ^ -((x & 1) as i64)) as f64),
-                _ => None,
-            };
-        }
-        out
-    }
-}
-
 /// Picks `(topic, field)` for a column name, given the fields each topic's schema declares.
 fn resolve_mcap_column(
     column: &str,
@@ -521,16 +354,7 @@ fn read_mcap(path: &Path, bytes: &[u8], column: &str) -> Result<SeriesFile, FitA
     }
     let message_type = |topic: &str| -> Option<pb::MessageType> {
         let (_, name, _, types) = schemas.iter().find(|s| s.0 == topic)?;
-        let short = name.rsplit('.').next().unwrap_or(name);
-        types
-            .iter()
-            .find(|t| &t.full_name == name)
-            .or_else(|| {
-                types
-                    .iter()
-                    .find(|t| t.full_name.rsplit('.').next() == Some(short))
-            })
-            .cloned()
+        pb::find_type(types, name).cloned()
     };
     let fields_of = |topic: &str| -> Vec<String> {
         message_type(topic)
@@ -760,22 +584,6 @@ mod tests {
         assert_eq!("ls".parse(), Ok(FitMethod::LeastSquares));
         assert_eq!("Yule-Walker".parse(), Ok(FitMethod::YuleWalker));
         assert!("burg".parse::<FitMethod>().is_err());
-    }
-
-    #[test]
-    fn protobuf_scalars_decode_each_wire_type() {
-        // field 1 double 1.5, field 2 varint 300, field 3 sint64 −2 (zigzag 3), field 4 float 0.25
-        let mut m = vec![0x09];
-        m.extend_from_slice(&1.5_f64.to_le_bytes());
-        m.extend_from_slice(&[0x10, 0xac, 0x02, 0x18, 0x03, 0x25]);
-        m.extend_from_slice(&0.25_f32.to_le_bytes());
-        assert_eq!(pb::scalar(&m, 1, 1), Some(1.5));
-        assert_eq!(pb::scalar(&m, 2, 13), Some(300.0));
-        assert_eq!(pb::scalar(&m, 3, 18), Some(-2.0));
-        assert_eq!(pb::scalar(&m, 4, 2), Some(0.25));
-        assert_eq!(pb::scalar(&m, 9, 1), Some(0.0), "absent = proto3 default");
-        assert_eq!(pb::scalar(&m, 1, 13), None, "wire type mismatch");
-        assert_eq!(pb::scalar(&[0x09, 0x00], 1, 1), None, "truncated");
     }
 
     #[test]

@@ -31,7 +31,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 use serde_json::Value;
 
-use crate::analysis::fitar::pb;
+use crate::rt::pb;
 use crate::rt::recording::topics;
 
 /// Width of the bins the force samples are averaged into, seconds.
@@ -187,69 +187,6 @@ impl Indentation {
     }
 }
 
-/// The fields (name → number) of the message type `name` in a serialised
-/// `google.protobuf.FileDescriptorSet`.
-fn schema_fields(descriptor_set: &[u8], name: &str) -> Option<Vec<(String, u64)>> {
-    fn text(v: pb::Value<'_>) -> Option<String> {
-        match v {
-            pb::Value::Bytes(b) => std::str::from_utf8(b).ok().map(str::to_owned),
-            _ => None,
-        }
-    }
-    fn find(message: &[u8], short: &str) -> Option<Vec<(String, u64)>> {
-        let mut own = String::new();
-        let mut fields = Vec::new();
-        let mut nested = Vec::new();
-        for (n, v) in pb::fields(message)? {
-            match (n, v) {
-                (1, v) => own = text(v)?,
-                (2, pb::Value::Bytes(f)) => {
-                    let (mut fname, mut number) = (String::new(), 0);
-                    for (k, v) in pb::fields(f)? {
-                        match (k, v) {
-                            (1, v) => fname = text(v)?,
-                            (3, pb::Value::Varint(x)) => number = x,
-                            _ => {}
-                        }
-                    }
-                    fields.push((fname, number));
-                }
-                (3, pb::Value::Bytes(m)) => nested.push(m),
-                _ => {}
-            }
-        }
-        if own == short {
-            return Some(fields);
-        }
-        nested.into_iter().find_map(|m| find(m, short))
-    }
-    let short = name.rsplit('.').next().unwrap_or(name);
-    for (n, v) in pb::fields(descriptor_set)? {
-        let (1, pb::Value::Bytes(file)) = (n, v) else {
-            continue;
-        };
-        for (k, v) in pb::fields(file)? {
-            if let (4, pb::Value::Bytes(m)) = (k, v)
-                && let Some(f) = find(m, short)
-            {
-                return Some(f);
-            }
-        }
-    }
-    None
-}
-
-/// One decoded field of a message.
-fn field<'a>(message: &'a [u8], number: u64) -> Option<Option<pb::Value<'a>>> {
-    Some(
-        pb::fields(message)?
-            .into_iter()
-            .rev()
-            .find(|(n, _)| *n == number)
-            .map(|(_, v)| v),
-    )
-}
-
 /// The number `key` anywhere in a JSON value (depth first), if any.
 fn find_number(value: &Value, key: &str) -> Option<f64> {
     match value {
@@ -285,7 +222,10 @@ impl Decoder {
                 schema.encoding
             )));
         }
-        let numbers = schema_fields(&schema.data, &schema.name)
+        let numbers = pb::descriptor_set(&schema.data)
+            .as_deref()
+            .and_then(|types| pb::find_type(types, &schema.name))
+            .map(|t| t.fields.iter().map(|f| (f.0.clone(), f.1)).collect())
             .ok_or_else(|| bad(&format!("the schema does not describe {}", schema.name)))?;
         Ok(Self { numbers })
     }
@@ -296,22 +236,12 @@ impl Decoder {
 
     /// A double field (0 when absent, as proto3 says); `None` when it does not decode.
     fn double(&self, data: &[u8], name: &str) -> Option<f64> {
-        let number = self.number(name)?;
-        match field(data, number)? {
-            None => Some(0.0),
-            Some(pb::Value::Fixed64(b)) => Some(f64::from_bits(b)),
-            Some(_) => None,
-        }
+        pb::scalar(data, self.number(name)?, pb::TYPE_DOUBLE)
     }
 
     /// A string field (empty when absent).
     fn string(&self, data: &[u8], name: &str) -> Option<String> {
-        let number = self.number(name)?;
-        match field(data, number)? {
-            None => Some(String::new()),
-            Some(pb::Value::Bytes(b)) => std::str::from_utf8(b).ok().map(str::to_owned),
-            Some(_) => None,
-        }
+        pb::text(data, self.number(name)?)
     }
 }
 

@@ -10,6 +10,7 @@ use super::RunMode;
 use super::common::{Spinner, exit_code_for};
 use super::exit;
 use super::report::{Collector, Tee, TrialSummary};
+use crate::analysis::stats::{jitter_ms, latency_us};
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::recording::{Recorder, RecorderOptions};
 use crate::rt::runner::{Connection, TrialResult};
@@ -62,11 +63,13 @@ async fn recorded_trial(
         result.interrupted,
     );
     summary.faults = result.faults.clone();
-    summary.latency_p50_us = result.stats.latency_us(50.0);
-    summary.latency_p99_us = result.stats.latency_us(99.0);
-    summary.jitter_p99_ms = result
-        .stats
-        .jitter_ms(99.0, cell.session.controller.autonomous.iteration_ms);
+    summary.latency_p50_us = latency_us(&result.stats, 50.0);
+    summary.latency_p99_us = latency_us(&result.stats, 99.0);
+    summary.jitter_p99_ms = jitter_ms(
+        &result.stats,
+        99.0,
+        cell.session.controller.autonomous.iteration_ms,
+    );
     match recorder.finish() {
         Ok(files) => {
             summary.files.push(files.mcap);

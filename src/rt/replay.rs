@@ -30,10 +30,10 @@ use adapters::fanuc::link::Port;
 use controller::Mode;
 use serde::Serialize;
 
-use crate::analysis::fitar::pb;
 use crate::host::session::{RobotRequest, SessionError};
 use crate::host::trace::{RawLink, TraceItem, TraceSink};
 use crate::host::{CHECKPOINT_FORMAT, Checkpoint, Host, HostOptions, wake};
+use crate::rt::pb;
 
 /// Why a recording could not be replayed.
 #[derive(Debug, thiserror::Error)]
@@ -101,6 +101,21 @@ pub enum ReplayError {
     },
 }
 
+/// Why a [`RawCapture`] holds no trial.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CaptureError {
+    /// No checkpoint was traced.
+    #[error("no checkpoint was traced")]
+    NoCheckpoint,
+    /// The first checkpoint traced does not decode.
+    #[error("{message}")]
+    Checkpoint {
+        /// The decoder's message.
+        message: String,
+    },
+}
+
 /// One input of a trial, as recorded.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Input {
@@ -130,6 +145,46 @@ pub struct Recorded {
     pub netft_tx: Vec<(Duration, Vec<u8>)>,
 }
 
+/// A trial's raw messages after its checkpoint, each on its side: inputs, and what was sent on
+/// either link.
+#[derive(Debug, Default)]
+struct Streams {
+    inputs: Vec<(Duration, Input)>,
+    fanuc_tx: Vec<(Duration, Vec<u8>)>,
+    netft_tx: Vec<(Duration, Vec<u8>)>,
+}
+
+impl Streams {
+    /// Files the message `bytes` of `link` at `t` (a checkpoint is not one of them).
+    fn push(&mut self, t: Duration, link: RawLink, bytes: Vec<u8>) {
+        let input = match link {
+            RawLink::FanucToRobot => return self.fanuc_tx.push((t, bytes)),
+            RawLink::NetftToBox => return self.netft_tx.push((t, bytes)),
+            RawLink::Checkpoint => return,
+            RawLink::NetftFromBox => Input::Datagram(bytes),
+            RawLink::FanucFromRobot => Input::Robot {
+                port: Port::Motion,
+                bytes,
+            },
+            RawLink::FanucStateFromRobot => Input::Robot {
+                port: Port::State,
+                bytes,
+            },
+            RawLink::Wake => Input::Wake(bytes),
+        };
+        self.inputs.push((t, input));
+    }
+
+    fn with(self, checkpoint: Checkpoint) -> Recorded {
+        Recorded {
+            checkpoint,
+            inputs: self.inputs,
+            fanuc_tx: self.fanuc_tx,
+            netft_tx: self.netft_tx,
+        }
+    }
+}
+
 /// The bytes of a `RawBytesRecord` message (protobuf field 1; absent when empty).
 fn raw_bytes_of(data: &[u8]) -> Result<Vec<u8>, String> {
     let fields = pb::fields(data).ok_or_else(|| "not a RawBytesRecord (protobuf)".to_owned())?;
@@ -147,9 +202,7 @@ fn raw_bytes_of(data: &[u8]) -> Result<Vec<u8>, String> {
 #[derive(Debug, Default)]
 pub struct RawCapture {
     checkpoint: Option<Result<Checkpoint, String>>,
-    inputs: Vec<(Duration, Input)>,
-    fanuc_tx: Vec<(Duration, Vec<u8>)>,
-    netft_tx: Vec<(Duration, Vec<u8>)>,
+    streams: Streams,
 }
 
 impl TraceSink for RawCapture {
@@ -166,28 +219,7 @@ impl TraceSink for RawCapture {
         if self.checkpoint.is_none() {
             return;
         }
-        let bytes = bytes.to_vec();
-        match link {
-            RawLink::FanucToRobot => self.fanuc_tx.push((t, bytes)),
-            RawLink::NetftToBox => self.netft_tx.push((t, bytes)),
-            RawLink::NetftFromBox => self.inputs.push((t, Input::Datagram(bytes))),
-            RawLink::FanucFromRobot => self.inputs.push((
-                t,
-                Input::Robot {
-                    port: Port::Motion,
-                    bytes,
-                },
-            )),
-            RawLink::FanucStateFromRobot => self.inputs.push((
-                t,
-                Input::Robot {
-                    port: Port::State,
-                    bytes,
-                },
-            )),
-            RawLink::Wake => self.inputs.push((t, Input::Wake(bytes))),
-            RawLink::Checkpoint => {}
-        }
+        self.streams.push(t, link, bytes.to_vec());
     }
 }
 
@@ -195,17 +227,13 @@ impl RawCapture {
     /// The trial captured.
     ///
     /// # Errors
-    /// No checkpoint was traced, or it does not decode (the decoder's message).
-    pub fn into_recorded(self) -> Result<Recorded, String> {
+    /// No checkpoint was traced, or it does not decode.
+    pub fn into_recorded(self) -> Result<Recorded, CaptureError> {
         let checkpoint = self
             .checkpoint
-            .ok_or_else(|| "no checkpoint was traced".to_owned())??;
-        Ok(Recorded {
-            checkpoint,
-            inputs: self.inputs,
-            fanuc_tx: self.fanuc_tx,
-            netft_tx: self.netft_tx,
-        })
+            .ok_or(CaptureError::NoCheckpoint)?
+            .map_err(|message| CaptureError::Checkpoint { message })?;
+        Ok(self.streams.with(checkpoint))
     }
 }
 
@@ -263,37 +291,15 @@ impl Recorded {
         // The recorder stamps epoch + t: the checkpoint, logged at t0, gives the epoch back.
         let t0_ns = u64::try_from(checkpoint.t0.as_nanos()).unwrap_or(u64::MAX);
         let epoch_ns = cp_log_ns.saturating_sub(t0_ns);
-        let mut recorded = Self {
-            checkpoint,
-            inputs: Vec::new(),
-            fanuc_tx: Vec::new(),
-            netft_tx: Vec::new(),
-        };
+        let mut streams = Streams::default();
         for (log_ns, link, bytes) in stamped {
-            let t = Duration::from_nanos(log_ns.saturating_sub(epoch_ns));
-            match link {
-                RawLink::FanucToRobot => recorded.fanuc_tx.push((t, bytes)),
-                RawLink::NetftToBox => recorded.netft_tx.push((t, bytes)),
-                RawLink::NetftFromBox => recorded.inputs.push((t, Input::Datagram(bytes))),
-                RawLink::FanucFromRobot => recorded.inputs.push((
-                    t,
-                    Input::Robot {
-                        port: Port::Motion,
-                        bytes,
-                    },
-                )),
-                RawLink::FanucStateFromRobot => recorded.inputs.push((
-                    t,
-                    Input::Robot {
-                        port: Port::State,
-                        bytes,
-                    },
-                )),
-                RawLink::Wake => recorded.inputs.push((t, Input::Wake(bytes))),
-                RawLink::Checkpoint => {}
-            }
+            streams.push(
+                Duration::from_nanos(log_ns.saturating_sub(epoch_ns)),
+                link,
+                bytes,
+            );
         }
-        Ok(recorded)
+        Ok(streams.with(checkpoint))
     }
 
     /// Reads the trial in the MCAP file at `path`.
@@ -430,7 +436,7 @@ fn hex(bytes: &[u8]) -> String {
 
 fn describe_fanuc(bytes: &[u8]) -> String {
     match adapters::fanuc::wire::decode_frame(bytes) {
-        Ok((frame, used)) if used == bytes.len() => crate::host::words::fanuc_frame(&frame),
+        Ok((frame, used)) if used == bytes.len() => frame.to_string(),
         _ => format!("{} bytes {}", bytes.len(), hex(bytes)),
     }
 }

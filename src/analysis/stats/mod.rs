@@ -1,7 +1,10 @@
-//! Statistics for the palpation experiment: the exact rank-sum test, and the order statistics the
-//! reports and the bench tools share.
+//! Statistics for the palpation experiment: the exact rank-sum test, the order statistics the
+//! reports and the bench tools share, and the percentiles of the real-time runner's raw loop
+//! figures ([`LoopStats`]).
 
 pub mod ranksum;
+
+use crate::rt::runner::LoopStats;
 
 /// The finite values, sorted.
 fn sorted_finite(values: &[f64]) -> Vec<f64> {
@@ -35,6 +38,23 @@ pub fn median(values: &[f64]) -> Option<f64> {
     })
 }
 
+/// The `p`-th percentile of the runner's datagram-arrival → command latency in `stats`,
+/// microseconds.
+pub fn latency_us(stats: &LoopStats, p: f64) -> Option<f64> {
+    percentile(&stats.command_latency_us, p)
+}
+
+/// The `p`-th percentile of the runner's iteration jitter in `stats`: |period − `nominal_ms`|,
+/// milliseconds.
+pub fn jitter_ms(stats: &LoopStats, p: f64, nominal_ms: f64) -> Option<f64> {
+    let jitter: Vec<f64> = stats
+        .iteration_period_ms
+        .iter()
+        .map(|t| (t - nominal_ms).abs())
+        .collect();
+    percentile(&jitter, p)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -47,6 +67,21 @@ mod tests {
         assert_eq!(percentile(&[3.0], 99.0), Some(3.0));
         assert_eq!(percentile(&[], 50.0), None);
         assert_eq!(percentile(&[1.0, 2.0, 3.0, 4.0], 50.0), Some(2.0));
+        assert_eq!(percentile(&v, 100.0), Some(100.0));
+        assert_eq!(percentile(&[3.0, f64::NAN, 1.0], 0.0), Some(1.0));
+    }
+
+    #[test]
+    fn loop_latency_and_jitter_percentiles() {
+        let stats = LoopStats {
+            command_latency_us: vec![300.0, 100.0, 200.0],
+            iteration_period_ms: vec![120.0, 121.5, 119.0, 120.2],
+            ..LoopStats::default()
+        };
+        assert_eq!(latency_us(&stats, 50.0), Some(200.0));
+        assert_eq!(latency_us(&stats, 100.0), Some(300.0));
+        assert_eq!(jitter_ms(&stats, 100.0, 120.0), Some(1.5));
+        assert_eq!(jitter_ms(&LoopStats::default(), 99.0, 120.0), None);
     }
 
     #[test]

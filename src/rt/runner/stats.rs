@@ -1,4 +1,5 @@
-//! Loop statistics: sensor-sample arrival → robot command latency, and iteration-period jitter.
+//! Loop statistics, raw: sensor-sample arrival → robot command latency and the iteration periods
+//! as measured; their readers take the percentiles.
 
 use std::time::Duration;
 
@@ -30,8 +31,6 @@ pub struct LoopStats {
     pub datagram_gaps_over_10ms: u64,
 }
 
-pub use crate::analysis::stats::percentile;
-
 impl LoopStats {
     pub(crate) fn push_latency(&mut self, d: Duration) {
         if self.command_latency_us.len() < LATENCY_SAMPLES_MAX {
@@ -56,21 +55,6 @@ impl LoopStats {
             })
             .collect();
     }
-
-    /// Latency percentile, microseconds.
-    pub fn latency_us(&self, p: f64) -> Option<f64> {
-        percentile(&self.command_latency_us, p)
-    }
-
-    /// Jitter percentile: |period − nominal|, milliseconds.
-    pub fn jitter_ms(&self, p: f64, nominal_ms: f64) -> Option<f64> {
-        let jitter: Vec<f64> = self
-            .iteration_period_ms
-            .iter()
-            .map(|t| (t - nominal_ms).abs())
-            .collect();
-        percentile(&jitter, p)
-    }
 }
 
 #[cfg(test)]
@@ -78,21 +62,17 @@ mod tests {
     use super::*;
 
     #[test]
-    fn nearest_rank_percentiles() {
-        let v: Vec<f64> = (1..=100).map(f64::from).collect();
-        assert_eq!(percentile(&v, 50.0), Some(50.0));
-        assert_eq!(percentile(&v, 99.0), Some(99.0));
-        assert_eq!(percentile(&v, 100.0), Some(100.0));
-        assert_eq!(percentile(&[], 50.0), None);
-        assert_eq!(percentile(&[3.0, f64::NAN, 1.0], 0.0), Some(1.0));
-    }
-
-    #[test]
-    fn jitter_is_the_deviation_from_the_nominal_period() {
-        let stats = LoopStats {
-            iteration_period_ms: vec![120.0, 121.5, 119.0, 120.2],
-            ..LoopStats::default()
-        };
-        assert_eq!(stats.jitter_ms(100.0, 120.0), Some(1.5));
+    fn the_figures_are_kept_raw() {
+        let mut stats = LoopStats::default();
+        let t0 = Instant::now();
+        let at = [0, 120, 242, 361].map(|ms| t0 + Duration::from_millis(ms));
+        stats.set_iterations(&at);
+        assert_eq!(stats.iteration_period_ms, vec![120.0, 122.0, 119.0]);
+        stats.datagram_gap(Duration::from_millis(12));
+        stats.datagram_gap(Duration::from_millis(3));
+        assert_eq!(stats.max_datagram_gap_ms, 12.0);
+        assert_eq!(stats.datagram_gaps_over_10ms, 1);
+        stats.push_latency(Duration::from_micros(250));
+        assert_eq!(stats.command_latency_us, vec![250.0]);
     }
 }

@@ -2,37 +2,53 @@
 //! autonomous trial with the static stiffness as its threshold) run either in the virtual-time
 //! world or on the in-process emulators in real time over loopback, both read with the same
 //! [`TimingProbe`]. Running a set of seeds each way and comparing them
-//! ([`crate::analysis::timing::compare`]) shows where the world's timing model departs from what
+//! ([`super::timing::compare`]) shows where the world's timing model departs from what
 //! the same code does on real sockets (`examples/world_vs_loopback.rs`, `docs/world.md`).
 
 use controller::Mode;
 use mock_hw::phantom::Preset;
 
-use crate::analysis::timing::{TimingProbe, TrialTiming};
+use super::timing::{TimingProbe, TrialTiming};
 use crate::rt::cellconfig::CellConfig;
-use crate::rt::embedded::{EmulatorAddrs, EmulatorOptions, Emulators};
-use crate::rt::runner::{Connection, NoProgress};
-use crate::sim::world::{World, WorldConfig};
+use crate::rt::embedded::{EmulatorAddrs, EmulatorError, EmulatorOptions, Emulators};
+use crate::rt::runner::{Connection, NoProgress, RunnerError};
+use crate::sim::world::{World, WorldConfig, WorldError};
 
 /// Why a pair of trials could not run.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum TwinError {
     /// The world could not be built.
-    #[error("world, seed {seed}: {message}")]
+    #[error("world, seed {seed}: {source}")]
     World {
         /// The pair's seed.
         seed: u64,
-        /// What went wrong.
-        message: String,
+        /// The world's refusal.
+        source: WorldError,
     },
-    /// The emulators or the connection failed.
-    #[error("loopback, seed {seed}: {message}")]
-    Loopback {
+    /// The emulators did not start.
+    #[error("loopback, seed {seed}: emulators: {source}")]
+    Emulators {
         /// The pair's seed.
         seed: u64,
-        /// What went wrong.
-        message: String,
+        /// Why.
+        source: EmulatorError,
+    },
+    /// The runner could not connect to the emulators.
+    #[error("loopback, seed {seed}: connect: {source}")]
+    Connect {
+        /// The pair's seed.
+        seed: u64,
+        /// Why.
+        source: RunnerError,
+    },
+    /// A trial on loopback failed.
+    #[error("loopback, seed {seed}: trial: {source}")]
+    Trial {
+        /// The pair's seed.
+        seed: u64,
+        /// Why.
+        source: RunnerError,
     },
     /// The static trial gave no stiffness, so there is no threshold for the autonomous one.
     #[error("seed {seed}: the static trial gave no stiffness")]
@@ -64,10 +80,8 @@ pub fn demo_cell(seed: u64) -> CellConfig {
 pub fn world_pair(config: &WorldConfig) -> Result<TrialTiming, TwinError> {
     let seed = config.seed;
     let run = |mode: Mode| {
-        let mut world = World::new(config.clone(), mode).map_err(|e| TwinError::World {
-            seed,
-            message: e.to_string(),
-        })?;
+        let mut world =
+            World::new(config.clone(), mode).map_err(|source| TwinError::World { seed, source })?;
         let mut probe = TimingProbe::default();
         world.run(&mut probe);
         Ok::<_, TwinError>(probe)
@@ -94,7 +108,6 @@ pub async fn loopback_pair(
     preset: Preset,
     seed: u64,
 ) -> Result<TrialTiming, TwinError> {
-    let fail = |message: String| TwinError::Loopback { seed, message };
     let mut cell = cell.clone();
     let emulators = Emulators::spawn(EmulatorOptions::for_cell(
         &cell,
@@ -103,17 +116,17 @@ pub async fn loopback_pair(
         EmulatorAddrs::ephemeral(),
     ))
     .await
-    .map_err(|e| fail(format!("emulators: {e}")))?;
+    .map_err(|source| TwinError::Emulators { seed, source })?;
     emulators.addrs().apply_to(&mut cell);
     let result = async {
         let mut conn = Connection::connect(&cell)
             .await
-            .map_err(|e| fail(format!("connect: {e}")))?;
+            .map_err(|source| TwinError::Connect { seed, source })?;
         let mut trial = async |mode: Mode| {
             let mut probe = TimingProbe::default();
             conn.run_trial(&cell.session, mode, &mut probe, &mut NoProgress)
                 .await
-                .map_err(|e| fail(format!("trial: {e}")))?;
+                .map_err(|source| TwinError::Trial { seed, source })?;
             Ok::<_, TwinError>(probe)
         };
         let static_probe = trial(Mode::Static).await?;
