@@ -13,10 +13,12 @@ pub mod envelope;
 pub mod layout;
 pub mod link;
 pub mod names;
+#[cfg(feature = "tokio")]
 pub mod transport;
 pub mod wire;
 
 pub use envelope::{Envelope, EnvelopeError};
 pub use link::{ArmError, Event, Fault, Link, LinkConfig, MoveError, Port};
+#[cfg(feature = "tokio")]
 pub use transport::{FanucClient, Snapshot, TransportError};
 pub use wire::{Body, CommType, Decoder, Frame, Pose, ReplyCode, Termination, WireError};

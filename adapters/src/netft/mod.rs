@@ -15,10 +15,12 @@
 pub mod config;
 pub mod http;
 pub mod link;
+#[cfg(feature = "tokio")]
 pub mod transport;
 pub mod wire;
 
 pub use config::{ConfigSource, DeviceConfig};
 pub use link::{Event, Fault, FaultKind, Link, LinkConfig, LinkCounters, LinkState, Order, Sample};
+#[cfg(feature = "tokio")]
 pub use transport::{Diagnostics, NetFtStream, TransportConfig, TransportError};
 pub use wire::{RdtCommand, RdtRecord, RdtRequest, Scaling, Status, WireError};
