@@ -2,19 +2,42 @@
 //! every class does what it is meant to (the fault shows, the classes that must abort do, the
 //! control group completes), and the report is the same whatever the thread count and sharding.
 
+use mock_hw::phantom::Preset;
 use palpate::sim::campaign::{
-    CampaignOptions, CampaignReport, FaultClass, OutcomeKind, Shard, Side, merge, run,
+    Campaign, CampaignOptions, CampaignReport, FaultClass, OutcomeKind, Shard, Side, merge,
 };
+use rayon::prelude::*;
 
+/// The campaign's per-preset and per-scenario runs mapped over a pool of `threads`, as `palpate
+/// faults` maps them.
 fn campaign(seed: u64, threads: usize, shard: Shard) -> CampaignReport {
     let options = CampaignOptions {
         seeds: 2,
         seed,
         shard,
-        threads: Some(threads),
         ..CampaignOptions::default()
     };
-    run(&options, &|_, _| {}).expect("the campaign runs")
+    let campaign = Campaign::new(options).expect("the options are valid");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool");
+    pool.install(|| {
+        let baselines: Vec<_> = Preset::ALL
+            .par_iter()
+            .map(|p| campaign.baseline(*p).expect("the baseline runs"))
+            .collect();
+        let results = campaign
+            .scenarios()
+            .par_iter()
+            .map(|s| {
+                campaign
+                    .run_scenario(s, &baselines)
+                    .expect("the scenario runs")
+            })
+            .collect();
+        campaign.report(baselines, results)
+    })
 }
 
 #[test]

@@ -1,13 +1,19 @@
-//! `palpate faults`: the fault campaign ([`crate::sim::campaign`]) on every core, its table, its JSON.
+//! `palpate faults`: the fault campaign ([`crate::sim::campaign`]) on every core (a rayon pool that
+//! maps the campaign's per-scenario runs), its table, its JSON.
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
+use mock_hw::phantom::Preset;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::exit;
-use crate::sim::campaign::{CampaignOptions, CampaignReport, Counts, FaultClass, Shard};
+use crate::sim::campaign::{
+    Baseline, Campaign, CampaignError, CampaignOptions, CampaignReport, Counts, FaultClass, Shard,
+};
 
 /// The command's arguments.
 pub(super) struct FaultsArgs {
@@ -134,6 +140,49 @@ fn conclude(report: &CampaignReport, path: &Path, wall_s: f64, threads: usize, j
     code
 }
 
+/// Why the campaign did not run.
+enum RunError {
+    /// The campaign refused its options or a run failed.
+    Campaign(CampaignError),
+    /// The thread pool could not start (rayon's message).
+    ThreadPool(String),
+}
+
+/// Runs `campaign` on `threads` worker threads (`None`: one per core), calling `progress(done,
+/// total)` after every scenario (from the workers, in completion order). The results come in index
+/// order whatever the thread count.
+fn run_campaign(
+    campaign: &Campaign,
+    threads: Option<usize>,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<CampaignReport, RunError> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| RunError::ThreadPool(e.to_string()))?;
+    let total = campaign.scenarios().len() as u64;
+    let done = AtomicU64::new(0);
+    let (baselines, results) = pool
+        .install(|| {
+            let baselines: Vec<Baseline> = Preset::ALL
+                .par_iter()
+                .map(|p| campaign.baseline(*p))
+                .collect::<Result<_, _>>()?;
+            let results = campaign
+                .scenarios()
+                .par_iter()
+                .map(|s| {
+                    let r = campaign.run_scenario(s, &baselines);
+                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                    r
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok((baselines, results))
+        })
+        .map_err(RunError::Campaign)?;
+    Ok(campaign.report(baselines, results))
+}
+
 /// `palpate faults --merge FILE...`.
 pub(super) fn merge(files: &[PathBuf], out: &Path, json: bool) -> i32 {
     let started = Instant::now();
@@ -187,7 +236,6 @@ pub(super) fn faults(args: &FaultsArgs, json: bool) -> i32 {
         seed: args.seed,
         shard: args.shard,
         classes,
-        threads: args.threads,
     };
     let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
     let bar = (!json && std::io::stderr().is_terminal()).then(|| {
@@ -206,17 +254,22 @@ pub(super) fn faults(args: &FaultsArgs, json: bool) -> i32 {
         }
     };
     let started = Instant::now();
-    let report = match crate::sim::campaign::run(&options, &progress) {
+    let report = match Campaign::new(options)
+        .map_err(RunError::Campaign)
+        .and_then(|campaign| run_campaign(&campaign, args.threads, &progress))
+    {
         Ok(r) => r,
         Err(e) => {
             if let Some(b) = &bar {
                 b.finish_and_clear();
             }
-            eprintln!("palpate faults: {e}");
-            return match e {
-                crate::sim::campaign::CampaignError::Seeds { .. } => exit::USAGE,
-                _ => exit::ERROR,
+            let (message, code) = match e {
+                RunError::Campaign(e @ CampaignError::Seeds { .. }) => (e.to_string(), exit::USAGE),
+                RunError::Campaign(e) => (e.to_string(), exit::ERROR),
+                RunError::ThreadPool(m) => (format!("thread pool: {m}"), exit::ERROR),
             };
+            eprintln!("palpate faults: {message}");
+            return code;
         }
     };
     let wall_s = started.elapsed().as_secs_f64();
