@@ -23,6 +23,7 @@
 //! bench tools that look at one device.
 
 pub mod analysis;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod host;
 pub mod rt;
