@@ -13,7 +13,7 @@ use palpate::analysis::stats::{jitter_ms, latency_us};
 use palpate::host::trace::NullSink;
 use palpate::rt::cellconfig::CellConfig;
 use palpate::rt::embedded::{EmulatorAddrs, EmulatorOptions, Emulators};
-use palpate::rt::runner::{Connection, NoProgress};
+use palpate::rt::runner::{CellConnection, NoProgress};
 
 fn main() {
     let seconds: f64 = std::env::var("PALPATE_BENCH_S")
@@ -41,7 +41,7 @@ fn main() {
         .await
         .expect("emulators");
         emulators.addrs().apply_to(&mut cell);
-        let mut conn = Connection::connect(&cell).await.expect("connect");
+        let mut conn = CellConnection::connect(&cell).await.expect("connect");
         let result = conn
             .run_trial(
                 &cell.session,

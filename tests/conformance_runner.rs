@@ -1,4 +1,4 @@
-//! Conformance of both devices through the product's own IO path: `palpate::rt::runner::Connection`
+//! Conformance of both devices through the product's own IO path: `palpate::rt::runner::CellConnection`
 //! (what `palpate run`, `palpate check` and `palpate experiment --config` connect with) discovers
 //! the box's configuration, opens the RDT socket and the robot streams, and probes both devices
 //! through the host without moving anything.
@@ -15,7 +15,7 @@ use conformance::{EMULATED_RATE_HZ, EMULATED_WRENCH, FanucUnderTest, NetFtUnderT
 use mock_hw::robot::RobotConfig;
 use palpate::host::trace::NullSink;
 use palpate::rt::cellconfig::CellConfig;
-use palpate::rt::runner::Connection;
+use palpate::rt::runner::CellConnection;
 
 fn cell_for(netft: &NetFtUnderTest, robot: &FanucUnderTest) -> CellConfig {
     let mut cell = CellConfig::default();
@@ -34,7 +34,7 @@ async fn the_runners_connection_streams_the_sensor_and_reads_the_robot() {
         let netft = NetFtUnderTest::open().await;
         let robot = FanucUnderTest::open(RobotConfig::default()).await;
         let cell = cell_for(&netft, &robot);
-        let mut conn = tokio::time::timeout(Duration::from_secs(20), Connection::connect(&cell))
+        let mut conn = tokio::time::timeout(Duration::from_secs(20), CellConnection::connect(&cell))
             .await
             .expect("connect within 20 s")
             .unwrap_or_else(|e| panic!("connect through the runner's path: {e}"));

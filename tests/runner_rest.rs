@@ -9,7 +9,7 @@ use mock_hw::phantom::Preset;
 use palpate::host::trace::{TraceItem, TraceSink};
 use palpate::rt::cellconfig::CellConfig;
 use palpate::rt::embedded::{EmulatorAddrs, EmulatorOptions, Emulators};
-use palpate::rt::runner::{Connection, NoProgress};
+use palpate::rt::runner::{CellConnection, NoProgress};
 
 /// Keeps the trace time of a trial's first and last items.
 #[derive(Default)]
@@ -40,7 +40,7 @@ async fn gap_between_trials(rest_s: f64) -> Duration {
     .await
     .expect("emulators");
     emulators.addrs().apply_to(&mut cell);
-    let mut conn = Connection::connect(&cell).await.expect("connect");
+    let mut conn = CellConnection::connect(&cell).await.expect("connect");
     let mut spans = [Span::default(), Span::default()];
     for span in &mut spans {
         let result = conn

@@ -9,3 +9,5 @@
 
 pub mod fanuc;
 pub mod netft;
+#[cfg(feature = "tokio")]
+pub mod runtime;

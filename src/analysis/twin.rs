@@ -11,7 +11,7 @@ use mock_hw::phantom::Preset;
 use super::timing::{TimingProbe, TrialTiming};
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::embedded::{EmulatorAddrs, EmulatorError, EmulatorOptions, Emulators};
-use crate::rt::runner::{Connection, NoProgress, RunnerError};
+use crate::rt::runner::{CellConnection, NoProgress, RunnerError};
 use crate::sim::world::{World, WorldConfig, WorldError};
 
 /// Why a pair of trials could not run.
@@ -102,7 +102,7 @@ fn after_static(probe: &TimingProbe) -> Option<(f64, Mode)> {
 }
 
 /// Runs the pair on fresh emulators (the phantom `preset`, noise seeded by `seed`) over loopback,
-/// in real time, through the runner's [`Connection`]; the timing of its autonomous trial.
+/// in real time, through the runner's [`CellConnection`]; the timing of its autonomous trial.
 pub async fn loopback_pair(
     cell: &CellConfig,
     preset: Preset,
@@ -119,7 +119,7 @@ pub async fn loopback_pair(
     .map_err(|source| TwinError::Emulators { seed, source })?;
     emulators.addrs().apply_to(&mut cell);
     let result = async {
-        let mut conn = Connection::connect(&cell)
+        let mut conn = CellConnection::connect(&cell)
             .await
             .map_err(|source| TwinError::Connect { seed, source })?;
         let mut trial = async |mode: Mode| {

@@ -7,7 +7,7 @@ use super::common::load_config;
 use super::exit;
 use super::probe::{print_probe, print_probe_json, probe_and_close};
 use crate::rt::cellconfig::CellConfig;
-use crate::rt::runner::Connection;
+use crate::rt::runner::CellConnection;
 
 pub(super) async fn check(config: &Path, json: bool) -> i32 {
     let cell = match load_config(config) {
@@ -17,7 +17,7 @@ pub(super) async fn check(config: &Path, json: bool) -> i32 {
     if !json {
         println!("config {}: valid", config.display());
     }
-    let conn = match Connection::connect(&cell).await {
+    let conn = match CellConnection::connect(&cell).await {
         Ok(c) => c,
         Err(e) => {
             if json {

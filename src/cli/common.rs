@@ -16,6 +16,15 @@ use crate::host::session::SessionOutcome;
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::runner::Progress;
 
+/// Prints `value` as one line of JSON on stdout; a value that cannot be written says so on stderr,
+/// after `command` (`palpate netft`).
+pub(super) fn print_json<T: Serialize>(command: &str, value: &T) {
+    match serde_json::to_string(value) {
+        Ok(text) => println!("{text}"),
+        Err(e) => eprintln!("{command}: json: {e}"),
+    }
+}
+
 pub(super) fn load_config(path: &Path) -> Result<CellConfig, i32> {
     CellConfig::load(path).map_err(|e| {
         eprintln!("palpate: config: {e}");
@@ -68,13 +77,10 @@ impl Spinner {
 
 impl Progress for Spinner {
     fn phase(&mut self, mode: Mode, phase: Phase, elapsed: Duration) {
-        let mode = match mode {
-            Mode::Static => "static",
-            _ => "autonomous",
-        };
+        let mode = mode.name();
         self.message(format!(
             "{mode}: {} (trial {:.1} s)",
-            crate::host::words::phase(phase),
+            phase,
             elapsed.as_secs_f64()
         ));
     }
@@ -197,13 +203,13 @@ pub(crate) fn on_interrupt(
     let stop = std::sync::Arc::clone(stop);
     let mut sig = {
         let _entered = handle.enter();
-        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok()
+        crate::rt::sigint::Sigint::new()
     };
     handle.spawn(async move {
-        crate::rt::bench::interrupt(&mut sig).await;
+        sig.recv().await;
         stop.store(true, std::sync::atomic::Ordering::SeqCst);
         eprintln!("{message}");
-        crate::rt::bench::interrupt(&mut sig).await;
+        sig.recv().await;
         std::process::exit(exit::INTERRUPTED);
     });
 }

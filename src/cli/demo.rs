@@ -15,7 +15,7 @@ use super::trials::run_plan;
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::embedded::{EmulatorAddrs, EmulatorOptions, Emulators};
 use crate::rt::recording::{Recorder, RecorderOptions};
-use crate::rt::runner::Connection;
+use crate::rt::runner::CellConnection;
 
 pub(super) struct DemoOptions {
     pub(super) phantom: Preset,
@@ -73,7 +73,7 @@ pub(super) async fn demo_real(opts: DemoOptions) -> i32 {
             emulators.addrs().netft_rdt
         );
     }
-    let mut conn = match Connection::connect(&cell).await {
+    let mut conn = match CellConnection::connect(&cell).await {
         Ok(c) => c,
         Err(e) => {
             eprintln!("palpate: {e}");

@@ -9,15 +9,15 @@ use serde::Serialize;
 use adapters::netft::wire::Status;
 
 use super::exit;
-use crate::host::words;
-use crate::rt::runner::{Connection, ProbeReport};
+use crate::host::fixed_precision;
+use crate::rt::runner::{CellConnection, ProbeReport};
 
 pub(super) fn print_probe(p: &ProbeReport) {
     let d = &p.netft_config;
     println!("net f/t:");
     println!(
         "  configuration from {}: {}, {} counts per {}, {} counts per {}, RDT rate {} Hz, SO_RCVBUF granted {} bytes",
-        words::config_source(d.source),
+        d.source,
         d.config_name
             .as_deref()
             .map_or_else(|| "unnamed".to_owned(), |n| format!("\"{n}\"")),
@@ -35,7 +35,7 @@ pub(super) fn print_probe(p: &ProbeReport) {
     match (p.latest_wrench, p.latest_status) {
         (Some(w), Some(status)) => println!(
             "  latest wrench {}; status {}",
-            words::wrench(&w),
+            fixed_precision::wrench(&w),
             Status(status)
         ),
         _ => println!("  no force sample received"),
@@ -47,7 +47,7 @@ pub(super) fn print_probe(p: &ProbeReport) {
     match &p.robot_status {
         Some(s) => println!(
             "  status: {}; allows motion: {}",
-            words::robot_status(s),
+            s,
             if s.allows_motion() { "yes" } else { "no" }
         ),
         None => println!("  no STATUS received"),
@@ -97,7 +97,7 @@ pub(super) fn print_probe_json(
 
 /// Watches both devices for 3 s without moving anything, closes the connection, and gives the
 /// report with its exit code (device fault unless both answered and the robot allows motion).
-pub(super) async fn probe_and_close(mut conn: Connection) -> (ProbeReport, i32) {
+pub(super) async fn probe_and_close(mut conn: CellConnection) -> (ProbeReport, i32) {
     let probe = conn
         .probe(&mut crate::host::trace::NullSink, Duration::from_secs(3))
         .await;

@@ -1,4 +1,5 @@
-//! `palpate robot`: the robot alone, through the trial's Fanuc link and envelope ([`RobotBench`]):
+//! `palpate robot`: the robot alone, through its one driver ([`FanucDriver`], the runner's) and
+//! the trial's Fanuc link and envelope:
 //! `status`, `ping`, `jog`. `jog` moves only with `--arm`, and every layer's envelope applies: the
 //! adapter's (the link refuses and latches), the safety monitor's (checked here before anything is
 //! sent) and the robot program's (the KAREL server, or the emulator, rejects with a reason).
@@ -15,10 +16,153 @@ use serde::Serialize;
 use super::common::load_config;
 use super::exit;
 use crate::analysis::stats::percentile;
+use crate::host::fixed_precision;
 use crate::host::safety::{SafetyMonitor, Verdict};
-use crate::host::words;
-use crate::rt::bench::{Heartbeats, RobotBench, RobotWake};
-use crate::rt::cellconfig::CellConfig;
+use adapters::fanuc::driver::{FanucDriver, RobotPeer, Wake};
+use adapters::fanuc::link::{Link as FanucLink, Port};
+use adapters::fanuc::transport::TransportError;
+use adapters::fanuc::wire::Termination;
+
+use crate::host::geometry::CellGeometry;
+use crate::rt::cellconfig::{CellConfig, FanucSection};
+use crate::rt::inspect::{HeartbeatWatch, Heartbeats};
+use crate::rt::sigint::Sigint;
+
+/// A Fanuc link that also counts the robot's heartbeats on the motion port (`palpate robot`).
+struct WatchedRobot<'a> {
+    link: &'a mut FanucLink,
+    heartbeats: &'a mut HeartbeatWatch,
+}
+
+impl RobotPeer for WatchedRobot<'_> {
+    fn poll_timeout(&self) -> Option<Duration> {
+        self.link.poll_timeout()
+    }
+
+    fn handle_bytes(&mut self, now: Duration, port: Port, bytes: &[u8]) {
+        if port == Port::Motion {
+            self.heartbeats.feed(now, bytes);
+        }
+        self.link.handle_bytes(now, port, bytes);
+    }
+
+    fn handle_closed(&mut self, now: Duration, port: Port) {
+        self.link.handle_disconnect(now, port);
+    }
+
+    fn handle_timeout(&mut self, now: Duration) {
+        self.link.handle_timeout(now);
+    }
+
+    fn poll_transmit(&mut self, _now: Duration) -> Option<Vec<u8>> {
+        self.link.poll_transmit()
+    }
+}
+
+/// The robot through its driver: the trial's link (disarmed until `arm`), the heartbeat count and
+/// Ctrl-C as the driver's other wake.
+struct Robot {
+    driver: FanucDriver,
+    link: FanucLink,
+    heartbeats: HeartbeatWatch,
+    sigint: Sigint,
+}
+
+impl Robot {
+    async fn connect(
+        fanuc: &FanucSection,
+        geometry: &CellGeometry,
+    ) -> Result<Self, TransportError> {
+        let driver = FanucDriver::open(&fanuc.address(), tokio::time::Instant::now()).await?;
+        let link = FanucLink::new(fanuc.link_config(geometry), driver.now());
+        Ok(Self {
+            driver,
+            link,
+            heartbeats: HeartbeatWatch::default(),
+            sigint: Sigint::new(),
+        })
+    }
+
+    fn now(&self) -> Duration {
+        self.driver.now()
+    }
+
+    const fn link(&self) -> &FanucLink {
+        &self.link
+    }
+
+    const fn heartbeats(&self) -> &Heartbeats {
+        self.heartbeats.heartbeats()
+    }
+
+    const fn reconnects(&self) -> u32 {
+        self.driver.reconnects()
+    }
+
+    fn connected(&self) -> bool {
+        self.driver.connected()
+    }
+
+    /// Connects again; the link stays latched (re-arm to move).
+    async fn reconnect(&mut self) -> Result<(), TransportError> {
+        self.driver.reconnect().await?;
+        let now = self.driver.now();
+        self.link.handle_connect(now, Port::Motion);
+        self.link.handle_connect(now, Port::State);
+        self.heartbeats.reconnected();
+        Ok(())
+    }
+
+    fn arm(&mut self) {
+        // Already arming: the RESET in flight answers.
+        let _ = self.link.arm(self.driver.now());
+    }
+
+    fn send_move(&mut self, target: Pose, speed_mm_s: f32) -> Result<i32, MoveError> {
+        let now = self.driver.now();
+        self.link
+            .send_move(now, target, speed_mm_s, Termination::Fine)
+    }
+
+    fn stop(&mut self) {
+        self.link.stop(self.driver.now());
+    }
+
+    fn ping(&mut self) {
+        self.link.ping();
+    }
+
+    fn poll_event(&mut self) -> Option<FanucEvent> {
+        self.link.poll_event()
+    }
+
+    async fn flush(&mut self) {
+        let peer = &mut WatchedRobot {
+            link: &mut self.link,
+            heartbeats: &mut self.heartbeats,
+        };
+        self.driver.flush(peer).await;
+    }
+
+    /// One turn of the driver's loop, until `until` at the latest.
+    async fn wait(&mut self, until: Duration) -> Wake<()> {
+        let peer = &mut WatchedRobot {
+            link: &mut self.link,
+            heartbeats: &mut self.heartbeats,
+        };
+        self.driver
+            .wait(peer, Some(until), self.sigint.recv())
+            .await
+    }
+
+    async fn close(mut self) {
+        let peer = &mut WatchedRobot {
+            link: &mut self.link,
+            heartbeats: &mut self.heartbeats,
+        };
+        self.driver.close(peer).await;
+    }
+}
 
 /// Where the robot is.
 #[derive(Debug, Clone, Args)]
@@ -122,14 +266,11 @@ pub(super) async fn robot(command: RobotCommand, json: bool) -> i32 {
 }
 
 fn print_json<T: Serialize>(value: &T) {
-    match serde_json::to_string(value) {
-        Ok(text) => println!("{text}"),
-        Err(e) => eprintln!("palpate robot: json: {e}"),
-    }
+    super::common::print_json("palpate robot", value);
 }
 
-async fn connect(cell: &CellConfig, command: &str) -> Result<RobotBench, i32> {
-    RobotBench::connect(&cell.fanuc, &cell.geometry)
+async fn connect(cell: &CellConfig, command: &str) -> Result<Robot, i32> {
+    Robot::connect(&cell.fanuc, &cell.geometry)
         .await
         .map_err(|e| {
             eprintln!(
@@ -143,7 +284,7 @@ async fn connect(cell: &CellConfig, command: &str) -> Result<RobotBench, i32> {
 const FIRST_STATE_WITHIN: Duration = Duration::from_secs(3);
 
 /// Waits until the link has a STATUS and a CART_STATE (or the time is up, or Ctrl-C).
-async fn first_state(bench: &mut RobotBench) -> Result<(RobotStatus, CartState), i32> {
+async fn first_state(bench: &mut Robot) -> Result<(RobotStatus, CartState), i32> {
     let until = bench.now() + FIRST_STATE_WITHIN;
     loop {
         let link = bench.link();
@@ -158,8 +299,8 @@ async fn first_state(bench: &mut RobotBench) -> Result<(RobotStatus, CartState),
             return Err(exit::DEVICE);
         }
         match bench.wait(until).await {
-            RobotWake::Interrupt => return Err(exit::INTERRUPTED),
-            RobotWake::Closed if !bench.connected() => {
+            Wake::Other(()) => return Err(exit::INTERRUPTED),
+            Wake::Closed { .. } if !bench.connected() => {
                 eprintln!("palpate robot: the robot closed the connection");
                 return Err(exit::DEVICE);
             }
@@ -239,15 +380,15 @@ fn status_row(s: &RobotStatus, c: &CartState) -> String {
     let p = &c.pose;
     format!(
         "  {:<7} {:<8} {:<9} {:>5}  {:<5}  {:<5} {:>9.3}  {:>9.3}  {:>9.3}  {:>8.3} {:>8.3} {:>8.3}",
-        words::on_off(s.drives_powered),
+        s.drives_powered.on_off(),
         if s.e_stopped.is_true() {
             "PRESSED"
         } else {
-            words::on_off(s.e_stopped)
+            s.e_stopped.on_off()
         },
         mode_name(s.mode),
         s.error_code,
-        words::tri(s.in_error),
+        s.in_error.yes_no(),
         if c.in_motion { "yes" } else { "no" },
         p.x_mm,
         p.y_mm,
@@ -325,7 +466,7 @@ async fn status(args: &RobotArgs, duration: Option<f64>, rate: f64, json: bool) 
                         uframe: cell.fanuc.uframe,
                         utool: cell.fanuc.utool,
                         status_age_ms: now.saturating_sub(at).as_secs_f64() * 1000.0,
-                        latched: latched.as_ref().map(words::fanuc_fault),
+                        latched: latched.as_ref().map(ToString::to_string),
                     })
                     .map_err(std::io::Error::other)
                     .and_then(|line| writeln!(out, "{line}"))
@@ -342,7 +483,7 @@ async fn status(args: &RobotArgs, duration: Option<f64>, rate: f64, json: bool) 
                         out,
                         "{}link latched: {}",
                         if tty { "\n" } else { "" },
-                        words::fanuc_fault(f)
+                        f
                     );
                 }
                 last_latch = latched;
@@ -356,11 +497,11 @@ async fn status(args: &RobotArgs, duration: Option<f64>, rate: f64, json: bool) 
             break;
         }
         match bench.wait(next_show.min(until)).await {
-            RobotWake::Interrupt => {
+            Wake::Other(()) => {
                 interrupted = true;
                 break;
             }
-            RobotWake::Closed if !bench.connected() => {
+            Wake::Closed { .. } if !bench.connected() => {
                 lost = true;
                 break;
             }
@@ -455,18 +596,18 @@ async fn ping(args: &RobotArgs, count: u32, interval_ms: u64, json: bool) -> i32
                 }
             }
             match wake {
-                RobotWake::Interrupt => {
+                Wake::Other(()) => {
                     interrupted = true;
                     break 'pings;
                 }
-                RobotWake::Closed if !bench.connected() => break 'reply,
+                Wake::Closed { .. } if !bench.connected() => break 'reply,
                 _ if bench.now() >= deadline => break 'reply,
                 _ => {}
             }
         }
         let pause_until = bench.now() + interval;
         while sent < count && bench.now() < pause_until && bench.connected() {
-            if bench.wait(pause_until).await == RobotWake::Interrupt {
+            if bench.wait(pause_until).await == Wake::Other(()) {
                 interrupted = true;
                 break 'pings;
             }
@@ -474,7 +615,7 @@ async fn ping(args: &RobotArgs, count: u32, interval_ms: u64, json: bool) -> i32
     }
     let heartbeats = *bench.heartbeats();
     let reconnects = bench.reconnects();
-    let latched = bench.link().latched().map(words::fanuc_fault);
+    let latched = bench.link().latched().map(ToString::to_string);
     bench.close().await;
     let answered = u32::try_from(rtts.len()).unwrap_or(u32::MAX);
     let mut sorted = rtts.clone();
@@ -617,14 +758,14 @@ fn pc_checks(cell: &CellConfig, from: &Pose, target: &Pose, speed_mm_s: f64) -> 
     if step_mm > g.step_max_mm {
         limits = Some(format!(
             "the jog is {} mm long, over the step limit {} mm (geometry.step_max_mm)",
-            words::num(step_mm),
-            words::num(g.step_max_mm)
+            fixed_precision::num(step_mm),
+            fixed_precision::num(g.step_max_mm)
         ));
     } else if !(speed_mm_s > 0.0 && speed_mm_s <= g.speed_max_mm_s) {
         limits = Some(format!(
             "speed {} mm/s is not in (0, {}] mm/s (geometry.speed_max_mm_s)",
-            words::num(speed_mm_s),
-            words::num(g.speed_max_mm_s)
+            fixed_precision::num(speed_mm_s),
+            fixed_precision::num(g.speed_max_mm_s)
         ));
     }
     checks.push(LayerCheck {
@@ -637,11 +778,9 @@ fn pc_checks(cell: &CellConfig, from: &Pose, target: &Pose, speed_mm_s: f64) -> 
             m.observe_robot(Duration::ZERO, position(from));
             match m.check_move(Duration::ZERO, position(target)) {
                 Verdict::Allow => None,
-                Verdict::Block { violation, .. } => Some(format!(
-                    "{} ({})",
-                    words::violation(&violation),
-                    key_of_violation(&violation)
-                )),
+                Verdict::Block { violation, .. } => {
+                    Some(format!("{} ({})", violation, key_of_violation(&violation)))
+                }
             }
         }
         Err(e) => Some(format!("the safety monitor refused its limits: {e}")),
@@ -656,7 +795,7 @@ fn pc_checks(cell: &CellConfig, from: &Pose, target: &Pose, speed_mm_s: f64) -> 
         .envelope()
         .check(from, target, speed_mm_s as f32)
         .err()
-        .map(|e| format!("{} ({})", words::envelope_error(&e), key_of_envelope(&e)));
+        .map(|e| format!("{} ({})", e, key_of_envelope(&e)));
     checks.push(LayerCheck {
         layer: "adapter envelope",
         ok: envelope.is_none(),
@@ -674,7 +813,7 @@ enum Moved {
 }
 
 /// Arms the link, sends the move, waits for it to finish and for the robot's pose after it.
-async fn armed_move(bench: &mut RobotBench, target: Pose, speed_mm_s: f32) -> Moved {
+async fn armed_move(bench: &mut Robot, target: Pose, speed_mm_s: f32) -> Moved {
     let arm_by = bench.now() + Duration::from_secs(3);
     bench.arm();
     // Armed, then a STATUS after arming (the link sends a move only on one).
@@ -690,11 +829,11 @@ async fn armed_move(bench: &mut RobotBench, target: Pose, speed_mm_s: f32) -> Mo
             Some(Err(MoveError::Envelope(e))) => {
                 return Moved::Refused(format!(
                     "adapter envelope: {} ({})",
-                    words::envelope_error(&e),
+                    e,
                     key_of_envelope(&e)
                 ));
             }
-            Some(Err(e)) => return Moved::Failed(words::move_error(&e)),
+            Some(Err(e)) => return Moved::Failed(e.to_string()),
         }
         if bench.now() >= arm_by {
             return Moved::Failed("the robot did not arm within 3 s".into());
@@ -707,11 +846,11 @@ async fn armed_move(bench: &mut RobotBench, target: Pose, speed_mm_s: f32) -> Mo
                         "the robot refused to arm (alarm {alarm_code}): is the e-stop released and the alarm reset?"
                     ));
                 }
-                FanucEvent::Latched(f) => return Moved::Failed(words::fanuc_fault(&f)),
+                FanucEvent::Latched(f) => return Moved::Failed(f.to_string()),
                 _ => {}
             }
         }
-        if wake == RobotWake::Interrupt {
+        if wake == Wake::Other(()) {
             return Moved::Interrupted;
         }
     };
@@ -734,7 +873,7 @@ async fn armed_move(bench: &mut RobotBench, target: Pose, speed_mm_s: f32) -> Mo
                         "the robot rejected the move: {} (alarm {alarm_code})",
                         reason
                     );
-                    return if words::is_envelope_reason(reason) {
+                    return if reason.is_envelope() {
                         Moved::Refused(format!(
                             "{text}; the robot program's envelope (ENV_* in palp_cfg.kl)"
                         ))
@@ -742,11 +881,11 @@ async fn armed_move(bench: &mut RobotBench, target: Pose, speed_mm_s: f32) -> Mo
                         Moved::Failed(text)
                     };
                 }
-                FanucEvent::Latched(f) => return Moved::Failed(words::fanuc_fault(&f)),
+                FanucEvent::Latched(f) => return Moved::Failed(f.to_string()),
                 _ => {}
             }
         }
-        if wake == RobotWake::Interrupt {
+        if wake == Wake::Other(()) {
             bench.stop();
             bench.flush().await;
             return Moved::Interrupted;
@@ -820,10 +959,10 @@ async fn jog(args: &RobotArgs, delta_mm: [f64; 3], speed_mm_s: f64, arm: bool, j
             delta_mm[0],
             delta_mm[1],
             delta_mm[2],
-            words::num(speed_mm_s)
+            fixed_precision::num(speed_mm_s)
         );
-        println!("  from   {}", words::pose(&from));
-        println!("  to     {}", words::pose(&target));
+        println!("  from   {}", from);
+        println!("  to     {}", target);
         for c in &checks {
             match &c.refused {
                 None => println!("  {:<31} ok", c.layer),
@@ -843,14 +982,11 @@ async fn jog(args: &RobotArgs, delta_mm: [f64; 3], speed_mm_s: f64, arm: bool, j
         }
         println!(
             "  robot status: {}{}",
-            words::robot_status(&status),
+            status,
             if ready {
                 String::new()
             } else {
-                format!(
-                    " (does not allow motion: {})",
-                    words::not_ready_because(&status)
-                )
+                format!(" (does not allow motion: {})", status.not_ready_because())
             }
         );
     }
@@ -875,7 +1011,7 @@ async fn jog(args: &RobotArgs, delta_mm: [f64; 3], speed_mm_s: f64, arm: bool, j
     } else if !ready {
         result.error = Some(format!(
             "the robot does not allow motion: {}",
-            words::not_ready_because(&status)
+            status.not_ready_because()
         ));
         exit::DEVICE
     } else if !arm {

@@ -8,9 +8,9 @@ use super::common::{check_live, finish, load_config};
 use super::exit;
 use super::probe::{print_probe, print_probe_json, probe_and_close};
 use super::trials::run_plan;
-use crate::host::words::{self, num as n};
+use crate::host::fixed_precision::{self, num as n};
 use crate::rt::cellconfig::CellConfig;
-use crate::rt::runner::Connection;
+use crate::rt::runner::CellConnection;
 
 fn print_plan(cell: &CellConfig, plan: RunMode, threshold_kpa: Option<f64>) {
     let g = &cell.geometry;
@@ -45,7 +45,7 @@ fn print_plan(cell: &CellConfig, plan: RunMode, threshold_kpa: Option<f64>) {
     }
     println!(
         "  start {}, floor z {} mm, depth limit {} mm below contact, force limit {} N",
-        words::position_mm(c.geometry.start_mm),
+        fixed_precision::position_mm(c.geometry.start_mm),
         n(c.geometry.z_floor_mm),
         n(c.limits.depth_limit_mm),
         n(c.limits.force_limit_n)
@@ -99,7 +99,7 @@ pub(super) async fn run(
         return exit::USAGE;
     }
     let out = out.unwrap_or_else(|| cell.recording.out_dir.clone());
-    let mut conn = match Connection::connect(&cell).await {
+    let mut conn = match CellConnection::connect(&cell).await {
         Ok(c) => c,
         Err(e) => {
             eprintln!("palpate: {e}");

@@ -13,7 +13,7 @@ use super::report::{Collector, Tee, TrialSummary};
 use crate::analysis::stats::{jitter_ms, latency_us};
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::recording::{Recorder, RecorderOptions};
-use crate::rt::runner::{Connection, TrialResult};
+use crate::rt::runner::{CellConnection, TrialResult};
 
 /// Runs one trial on a connection with a recording and figures.
 #[allow(
@@ -21,7 +21,7 @@ use crate::rt::runner::{Connection, TrialResult};
     reason = "one call site per command; a struct adds nothing"
 )]
 async fn recorded_trial(
-    conn: &mut Connection,
+    conn: &mut CellConnection,
     cell: &CellConfig,
     mode: Mode,
     name: &str,
@@ -97,7 +97,7 @@ async fn recorded_trial(
     reason = "one call per command; a struct adds nothing"
 )]
 pub(super) async fn run_plan(
-    conn: &mut Connection,
+    conn: &mut CellConnection,
     cell: &CellConfig,
     autonomous_cell: &CellConfig,
     plan: RunMode,

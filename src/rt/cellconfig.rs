@@ -14,8 +14,12 @@
 
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
+use adapters::fanuc::driver::RobotAddress;
 use adapters::fanuc::link::LinkConfig as FanucLinkConfig;
+use adapters::netft::link::LinkConfig as NetftLinkConfig;
+use adapters::netft::transport::TransportConfig as NetftTransportConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::host::geometry::CellGeometry;
@@ -175,7 +179,8 @@ pub struct RecordingSection {
 
 impl Default for FanucSection {
     fn default() -> Self {
-        let link = FanucLinkConfig::default();
+        // The timings only: `link_config` takes the envelope from the geometry.
+        let link = FanucLinkConfig::new(CellGeometry::default().envelope());
         Self {
             motion: SocketAddr::new(Ipv4Addr::LOCALHOST.into(), 11000),
             state: SocketAddr::new(Ipv4Addr::LOCALHOST.into(), 11002),
@@ -202,10 +207,52 @@ impl FanucSection {
             status_fresh_ms: self.status_fresh_ms,
             reply_timeout_ms: self.reply_timeout_ms,
             motion_timeout_margin_ms: self.motion_timeout_margin_ms,
-            envelope: geometry.envelope(),
             uframe: self.uframe,
             utool: self.utool,
-            ..FanucLinkConfig::default()
+            ..FanucLinkConfig::new(geometry.envelope())
+        }
+    }
+}
+
+impl FanucSection {
+    /// Where the robot is: the serial line when `serial` is set, else the motion and state
+    /// servers over TCP.
+    pub fn address(&self) -> RobotAddress {
+        if self.serial.is_empty() {
+            RobotAddress::Tcp {
+                motion: self.motion,
+                state: self.state,
+                timeout: Duration::from_millis(self.connect_timeout_ms),
+            }
+        } else {
+            RobotAddress::Serial {
+                path: self.serial.clone(),
+                baud_rate: self.baud_rate,
+            }
+        }
+    }
+}
+
+impl NetftSection {
+    /// The transport settings: the box's address and ports, the receive buffer and the
+    /// configuration exchange's timeout.
+    pub fn transport_config(&self) -> NetftTransportConfig {
+        let mut transport = NetftTransportConfig::new(self.box_ip);
+        transport.rdt_port = self.rdt_port;
+        transport.tcp_port = self.tcp_port;
+        transport.http_port = self.http_port;
+        transport.rcvbuf_bytes = self.rcvbuf_bytes;
+        transport.config_timeout = Duration::from_millis(self.config_timeout_ms);
+        transport.link = self.link_config();
+        transport
+    }
+
+    /// The link settings this section sets (the staleness bound); the box's scaling and rate come
+    /// from its discovered configuration ([`adapters::netft::driver::NetftDriver::link_config`]).
+    pub fn link_config(&self) -> NetftLinkConfig {
+        NetftLinkConfig {
+            stale_after: Some(Duration::from_millis(self.stale_after_ms)),
+            ..NetftLinkConfig::default()
         }
     }
 }
@@ -588,7 +635,7 @@ impl CellConfig {
         Session::new(
             self.session.clone(),
             controller::Mode::Static,
-            std::time::Duration::ZERO,
+            Duration::ZERO,
         )?;
         let speeds = &self.session.controller.speeds;
         for (name, v) in [

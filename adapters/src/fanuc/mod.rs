@@ -5,10 +5,15 @@
 //! - [`names`]: serde for the static field names inside errors (so a link checkpoint round-trips);
 //! - [`envelope`]: the Cartesian safety envelope (pure), shared with the robot emulator;
 //! - [`link`]: the PC-side connection state machine (pure, `Duration` time input);
-//! - [`transport`]: the tokio shell, generic over `AsyncRead + AsyncWrite` (TCP, serial).
+//! - [`transport`]: the robot's byte streams, generic over `AsyncRead + AsyncWrite` (TCP, serial),
+//!   and [`FanucClient`], a task over the driver;
+//! - [`driver`]: the one driver of a robot — open (TCP or serial) and the wait → feed → flush loop
+//!   around the link or anything that holds it.
 //!
 //! Byte tables: `docs/protocol-fanuc.md`. Robot side: `adapters/karel/`, `docs/real-cell.md`.
 
+#[cfg(feature = "tokio")]
+pub mod driver;
 pub mod envelope;
 pub mod layout;
 pub mod link;

@@ -1,8 +1,11 @@
-//! Thin tokio shell around [`Link`]: one implementation generic over `AsyncRead + AsyncWrite`, used for
-//! TCP (two connections: motion and state) and RS-232 (one line carrying the same frames).
+//! The robot's byte streams ([`RobotIo`]: one implementation generic over `AsyncRead + AsyncWrite`,
+//! used for TCP (two connections: motion and state) and RS-232 (one line carrying the same frames)),
+//! and [`FanucClient`], a task around [`FanucDriver`] for callers that want channels instead of a
+//! loop of their own.
 //!
-//! The driver task owns the link and loops: drain transmits and events → wait for bytes, a command or
-//! the link deadline → feed the link. Time is `Instant::elapsed` since the task's epoch.
+//! The client's task owns the link and turns [`FanucDriver::wait`] with the command channel as its
+//! other future: after each turn it publishes the link's events and a [`Snapshot`]. Time is
+//! `Instant::elapsed` since the task's epoch.
 
 use std::io;
 use std::net::SocketAddr;
@@ -15,6 +18,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 use tokio::task::JoinHandle;
 use tokio::time::Instant;
 
+use crate::fanuc::driver::{FanucDriver, Wake};
 use crate::fanuc::link::{ArmError, Event, Fault, Link, LinkConfig, MoveError, Port};
 use crate::fanuc::wire::{CartState, Pose, RobotStatus, Termination};
 
@@ -298,7 +302,8 @@ impl FanucClient {
         let (cmd_tx, cmd_rx) = mpsc::channel(64);
         let (ev_tx, ev_rx) = mpsc::channel(EVENT_CHANNEL_DEPTH);
         let (snap_tx, snap_rx) = watch::channel(Snapshot::default());
-        let task = tokio::spawn(drive(config, io, cmd_rx, ev_tx, snap_tx));
+        let driver = FanucDriver::over(io, Instant::now());
+        let task = tokio::spawn(drive(config, driver, cmd_rx, ev_tx, snap_tx));
         Self {
             commands: cmd_tx,
             events: ev_rx,
@@ -438,26 +443,18 @@ async fn read_some<S: AsyncRead + Unpin>(
     }
 }
 
+/// The client's task: one [`FanucDriver`] and its link; commands arrive as the driver's other
+/// future.
 async fn drive(
     config: LinkConfig,
-    mut io: RobotIo,
+    mut driver: FanucDriver,
     mut commands: mpsc::Receiver<Command>,
     events: mpsc::Sender<Event>,
     snapshot: watch::Sender<Snapshot>,
 ) {
-    let epoch = Instant::now();
-    let now = || epoch.elapsed();
-    let mut link = Link::new(config, now());
+    let mut link = Link::new(config, driver.now());
     let mut dropped = 0_u64;
     loop {
-        if link.poll_timeout().is_some_and(|t| now() >= t) {
-            link.handle_timeout(now());
-        }
-        while let Some(bytes) = link.poll_transmit() {
-            if io.write(&bytes).await.is_err() {
-                link.handle_disconnect(now(), Port::Motion);
-            }
-        }
         while let Some(event) = link.poll_event() {
             if events.try_send(event).is_err() {
                 dropped += 1;
@@ -471,30 +468,25 @@ async fn drive(
             moves_in_flight: link.moves_in_flight(),
             events_dropped: dropped,
         });
-        let deadline = link.poll_timeout().map(|t| epoch + t);
-        let sleep = async {
-            match deadline {
-                Some(d) => tokio::time::sleep_until(d).await,
-                None => std::future::pending().await,
-            }
+        let Wake::Other(command) = driver.wait(&mut link, None, commands.recv()).await else {
+            continue;
         };
-        tokio::select! {
-            read = io.read() => match read {
-                RobotRead::Bytes { port, len } => link.handle_bytes(now(), port, io.bytes(port, len)),
-                RobotRead::Closed { port } => link.handle_disconnect(now(), port),
-            },
-            () = sleep => link.handle_timeout(now()),
-            command = commands.recv() => match command {
-                None => return,
-                Some(Command::Move { target, speed_mm_s, termination, reply }) => {
-                    let _ = reply.send(link.send_move(now(), target, speed_mm_s, termination));
-                }
-                Some(Command::Arm { reply }) => {
-                    let _ = reply.send(link.arm(now()));
-                }
-                Some(Command::Stop) => link.stop(now()),
-                Some(Command::Ping) => link.ping(),
-            },
+        let now = driver.now();
+        match command {
+            None => return,
+            Some(Command::Move {
+                target,
+                speed_mm_s,
+                termination,
+                reply,
+            }) => {
+                let _ = reply.send(link.send_move(now, target, speed_mm_s, termination));
+            }
+            Some(Command::Arm { reply }) => {
+                let _ = reply.send(link.arm(now));
+            }
+            Some(Command::Stop) => link.stop(now),
+            Some(Command::Ping) => link.ping(),
         }
     }
 }

@@ -9,12 +9,18 @@
 //!   [`config::DeviceConfig`], writing `netftapi2.xml` and `netftcalapi.xml` as the box serves them.
 //! - [`http`] (pure): the box's HTTP request targets both ways — the XML pages' `?index=` and the
 //!   settings CGI pages (`comm.cgi`, `setting.cgi`, `config.cgi`, `moncon.cgi`) as typed parameters.
+//! - [`nano17`] (pure): the Nano17's published resolution per calibration.
 //! - [`transport`] (tokio): configuration discovery (override, HTTP, TCP READCALINFO), the UDP
-//!   socket with a large receive buffer, and the receive task that drains every datagram.
+//!   socket with a large receive buffer, and [`NetFtStream`], a task over the driver.
+//! - [`driver`] (tokio): the one driver of a box — open (discovery, socket) and the wait → feed →
+//!   flush loop around the link or anything that holds it.
 
 pub mod config;
+#[cfg(feature = "tokio")]
+pub mod driver;
 pub mod http;
 pub mod link;
+pub mod nano17;
 #[cfg(feature = "tokio")]
 pub mod transport;
 pub mod wire;

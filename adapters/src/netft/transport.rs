@@ -1,10 +1,11 @@
 //! The tokio transport: configuration discovery (HTTP, TCP fallback, override), the RDT socket
-//! ([`RdtSocket`]: a large receive buffer, drain-all receive, send) that the real-time runner and
-//! the standalone [`NetFtStream`] both use, and the stream's receive task, which drains every
-//! datagram into the pure [`Link`].
+//! ([`RdtSocket`]: a large receive buffer, drain-all receive, send) that the
+//! [`super::driver::NetftDriver`] owns, and [`NetFtStream`], a task around that driver for callers
+//! that want channels instead of a loop of their own.
 //!
-//! Run-loop contract: the task `select!`s over the command channel, the socket and the link's next
-//! deadline; on readiness it drains the socket (bounded batch) before looking at anything else; every
+//! Stream contract: the task runs [`NetftDriver::wait`] with the command channel as its other
+//! future; on readiness the driver drains the socket (bounded batch) before looking at anything
+//! else; every
 //! in-order sample is published on a `watch` channel (newest wins, for control) and every sample is
 //! offered to a bounded recording channel (overflow counted, never blocking). Dropping the handle
 //! or calling [`NetFtStream::shutdown`] sends the RDT stop request.
@@ -22,9 +23,10 @@ use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::Instant;
 
 use super::config::{ConfigError, DeviceConfig, parse_netftapi2};
+use super::driver::{NetftDriver, Wake};
 use super::http::Request;
 use super::link::{Event, Link, LinkConfig, LinkCounters, LinkState, Sample};
-use super::wire::{self, CalInfo, ForceUnit, RdtCommand, Status, TcpCommand, TorqueUnit};
+use super::wire::{self, CalInfo, RdtCommand, Status, TcpCommand};
 
 /// Most datagrams one drain reads before the loop looks at anything else (the runner's and the
 /// stream's default): 256 datagrams of 40 records stay inside the link's default event queue.
@@ -465,35 +467,18 @@ impl std::fmt::Debug for Command {
 }
 
 impl NetFtStream {
-    /// Discovers the configuration, opens the socket, spawns the receive task and sends the start
-    /// request (retried by the link until data flows).
+    /// Opens the box through a [`NetftDriver`], spawns the task that drives its link and sends the
+    /// start request (retried by the link until data flows).
     pub async fn start(cfg: TransportConfig) -> Result<Self, TransportError> {
-        let device = discover_config(&cfg).await?;
-        if device.scaling.force_unit != ForceUnit::N || device.scaling.torque_unit != TorqueUnit::Nm
-        {
-            tracing::warn!(
-                force = device.scaling.force_unit.name(),
-                torque = device.scaling.torque_unit.name(),
-                "box units are not N / N·m; converting"
-            );
-        }
-        if let Some(rs) = device.runstat
-            && !rs.is_healthy()
-        {
-            tracing::warn!(runstat = %rs, "box reports a non-healthy runstat");
-        }
-        let box_addr = SocketAddr::new(cfg.box_ip, cfg.rdt_port);
-        let sock = RdtSocket::open(box_addr, cfg.rcvbuf_bytes, cfg.drain_batch_max)?;
-        let granted = sock.granted_rcvbuf_bytes();
-        let local_addr = sock.local_addr().map_err(|source| TransportError::Socket {
-            step: "local_addr",
-            source,
-        })?;
-        let mut link_cfg = cfg.link.clone();
-        link_cfg.scaling = device.scaling;
-        link_cfg.rdt_rate_hz = device.rdt_rate_hz;
-        // The task's epoch is its start: the link is made at its zero.
-        let link = Link::new(link_cfg, Duration::ZERO);
+        let driver = NetftDriver::open(&cfg, Instant::now()).await?;
+        let device = driver.config().clone();
+        let local_addr = driver
+            .local_addr()
+            .map_err(|source| TransportError::Socket {
+                step: "local_addr",
+                source,
+            })?;
+        let link = driver.link(cfg.link.clone());
         let (cmd_tx, cmd_rx) = mpsc::channel(64);
         let (latest_tx, latest_rx) = watch::channel(None);
         let (rec_tx, rec_rx) = if cfg.record_capacity > 0 {
@@ -507,8 +492,8 @@ impl NetFtStream {
             counters: LinkCounters::default(),
             state: LinkState::Idle,
             config: device.clone(),
-            rcvbuf_requested_bytes: cfg.rcvbuf_bytes,
-            rcvbuf_granted_bytes: granted,
+            rcvbuf_requested_bytes: driver.requested_rcvbuf_bytes(),
+            rcvbuf_granted_bytes: driver.granted_rcvbuf_bytes(),
             rate_hz: 0.0,
             record_backlog: 0,
             records_overflow: 0,
@@ -522,9 +507,8 @@ impl NetFtStream {
         };
         let (diag_tx, diag_rx) = watch::channel(diag0.clone());
         let task = Task {
-            sock,
+            driver,
             link,
-            epoch: Instant::now(),
             cmd: cmd_rx,
             latest: latest_tx,
             records: rec_tx,
@@ -654,10 +638,11 @@ impl NetFtStream {
     }
 }
 
+/// The stream's task: one [`NetftDriver`] and its link; commands arrive as the driver's other
+/// future.
 struct Task {
-    sock: RdtSocket,
+    driver: NetftDriver,
     link: Link,
-    epoch: Instant,
     cmd: mpsc::Receiver<Command>,
     latest: watch::Sender<Option<Sample>>,
     records: Option<mpsc::Sender<Sample>>,
@@ -672,16 +657,6 @@ struct Task {
 const RECV_BUF_BYTES: usize = 65_536;
 
 impl Task {
-    fn now(&self) -> Duration {
-        self.epoch.elapsed()
-    }
-
-    async fn flush_transmit(&mut self) {
-        while let Some(req) = self.link.poll_transmit() {
-            self.sock.send(&req).await;
-        }
-    }
-
     fn drain_events(&mut self) {
         let mut newest = None;
         while let Some(ev) = self.link.poll_event() {
@@ -717,7 +692,7 @@ impl Task {
             self.rate_window_count = 0;
         }
         self.diag.counters = *self.link.counters();
-        let socket = self.sock.counters();
+        let socket = self.driver.socket_counters();
         self.diag.connection_refused = socket.connection_refused;
         self.diag.socket_errors = socket.socket_errors;
         self.diag.max_drain_batch = socket.max_drain_batch;
@@ -741,66 +716,42 @@ impl Task {
     }
 
     async fn run(mut self) {
-        let now = self.now();
+        let now = self.driver.now();
         self.link.start(now);
         loop {
-            self.flush_transmit().await;
-            let deadline = self.link.poll_timeout().map(|t| self.epoch + t);
-            let sleep = async {
-                match deadline {
-                    Some(d) => tokio::time::sleep_until(d).await,
-                    None => std::future::pending().await,
-                }
-            };
-            tokio::select! {
-                biased;
-                cmd = self.cmd.recv() => {
-                    let now = self.now();
-                    match cmd {
-                        None => {
-                            self.link.stop(now);
-                            self.flush_transmit().await;
-                            return;
-                        }
-                        Some(Command::Shutdown(tx)) => {
-                            self.link.stop(now);
-                            self.flush_transmit().await;
-                            self.drain_events();
-                            let d = self.snapshot(now);
-                            let _ = tx.send(d);
-                            return;
-                        }
-                        Some(Command::Diagnostics(tx)) => {
-                            let d = self.snapshot(now);
-                            let _ = tx.send(d);
-                        }
-                        Some(Command::Tare(w)) => self.link.tare(now, w),
-                        Some(Command::DeviceBias) => self.link.device_bias(),
-                        Some(Command::ResetLatch) => self.link.reset_latch(),
-                        Some(Command::Restart) => self.link.start(now),
+            let wake = self
+                .driver
+                .wait(&mut self.link, None, self.cmd.recv())
+                .await;
+            if let Wake::Other(cmd) = wake {
+                let now = self.driver.now();
+                match cmd {
+                    None => {
+                        self.link.stop(now);
+                        self.driver.flush(&mut self.link).await;
+                        return;
                     }
-                }
-                r = self.sock.readable() => {
-                    if let Err(e) = r {
-                        tracing::debug!(error = %e, "RDT socket");
+                    Some(Command::Shutdown(tx)) => {
+                        self.link.stop(now);
+                        self.driver.flush(&mut self.link).await;
+                        self.drain_events();
+                        let d = self.snapshot(now);
+                        let _ = tx.send(d);
+                        return;
                     }
-                    let epoch = self.epoch;
-                    let link = &mut self.link;
-                    self.sock.drain(|data| {
-                        // Malformed datagrams are counted by the link.
-                        let _ = link.handle_datagram(epoch.elapsed(), data);
-                    });
-                    self.drain_events();
-                    let now = self.now();
-                    self.link.handle_timeout(now);
-                }
-                () = sleep => {
-                    let now = self.now();
-                    self.link.handle_timeout(now);
+                    Some(Command::Diagnostics(tx)) => {
+                        self.drain_events();
+                        let d = self.snapshot(now);
+                        let _ = tx.send(d);
+                    }
+                    Some(Command::Tare(w)) => self.link.tare(now, w),
+                    Some(Command::DeviceBias) => self.link.device_bias(),
+                    Some(Command::ResetLatch) => self.link.reset_latch(),
+                    Some(Command::Restart) => self.link.start(now),
                 }
             }
             self.drain_events();
-            let now = self.now();
+            let now = self.driver.now();
             self.publish(now, false);
         }
     }

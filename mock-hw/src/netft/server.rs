@@ -99,12 +99,7 @@ pub async fn spawn_udp(
         loop {
             let Some(s) = sock.as_ref() else { return };
             let deadline = model.lock().next_deadline().map(|t| clock.instant(t));
-            let sleep = async {
-                match deadline {
-                    Some(d) => tokio::time::sleep_until(d).await,
-                    None => std::future::pending().await,
-                }
-            };
+            let sleep = adapters::runtime::sleep_until(deadline);
             tokio::select! {
                 biased;
                 _ = shutdown.changed() => return,

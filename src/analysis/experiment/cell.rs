@@ -1,5 +1,5 @@
 //! The real-time trial runner of `palpate experiment --config`: the paper's protocol against a
-//! cell (a real one, or `palpate mock`) through the same [`Connection`] as `palpate run`, one trial
+//! cell (a real one, or `palpate mock`) through the same [`CellConnection`] as `palpate run`, one trial
 //! at a time. Each location's trials run at its site from `[experiment] sites_mm` (every layer's
 //! limits derived from that site, on a connection of its own); each trial writes its own
 //! replayable recording, `DIR/trials/LOCATION-MODE-N.mcap` (and `.csv`).
@@ -20,7 +20,7 @@ use crate::host::session::RobotRequest;
 use crate::host::trace::{Tee, TraceItem, TraceSink};
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::recording::{Recorder, RecorderOptions};
-use crate::rt::runner::{Connection, NoProgress};
+use crate::rt::runner::{CellConnection, NoProgress};
 
 /// See the module docs.
 pub struct CellTrialRunner {
@@ -31,7 +31,7 @@ pub struct CellTrialRunner {
     /// own when there is none.
     handle: tokio::runtime::Handle,
     _owned: Option<tokio::runtime::Runtime>,
-    connection: Mutex<Option<(Preset, Connection)>>,
+    connection: Mutex<Option<(Preset, CellConnection)>>,
 }
 
 impl std::fmt::Debug for CellTrialRunner {
@@ -144,7 +144,7 @@ impl TrialRunner for CellTrialRunner {
                 old.close(&mut crate::host::trace::NullSink).await;
             }
             if guard.is_none() {
-                let conn = Connection::connect(cell)
+                let conn = CellConnection::connect(cell)
                     .await
                     .map_err(|e| fail(format!("connect: {e}")))?;
                 *guard = Some((spec.location, conn));
@@ -237,7 +237,7 @@ fn facts_of(result: &crate::rt::runner::TrialResult, moves: &Moves, name: &str) 
         max_datagram_gap_ms: result.stats.max_datagram_gap_ms,
         datagram_gaps_over_10ms: result.stats.datagram_gaps_over_10ms,
         moves: moves.moves,
-        last_move: moves.last.map(move_kind_name),
+        last_move: moves.last.map(|kind| kind.name().to_owned()),
         retract_confirmed: summary.is_some_and(|s| s.retract_confirmed),
         safety_violation: result
             .outcome
@@ -249,10 +249,3 @@ fn facts_of(result: &crate::rt::runner::TrialResult, moves: &Moves, name: &str) 
     }
 }
 
-/// A move kind's snake_case name, as it serialises (`to_start`, `retract`, …).
-fn move_kind_name(kind: controller::MoveKind) -> String {
-    match serde_json::to_value(kind) {
-        Ok(serde_json::Value::String(name)) => name,
-        _ => format!("{kind:?}").to_lowercase(),
-    }
-}

@@ -14,16 +14,15 @@
 
 pub mod stats;
 
-use std::io;
-use std::net::SocketAddr;
 use std::time::Duration;
 
-use adapters::fanuc::link::{Link as FanucLink, Port};
-use adapters::fanuc::transport::{RobotIo, RobotRead};
+use adapters::fanuc::driver::FanucDriver;
+use adapters::fanuc::link::Link as FanucLink;
+use adapters::fanuc::transport::RobotRead;
 use adapters::fanuc::wire::{CartState, RobotStatus};
 use adapters::netft::config::DeviceConfig;
-use adapters::netft::link::Link as NetftLink;
-use adapters::netft::transport::{DRAIN_BATCH_MAX, RdtSocket, discover_config};
+use adapters::netft::driver::NetftDriver;
+use adapters::runtime::sleep_until;
 use controller::{Event, Mode, Phase};
 use serde::Serialize;
 use tokio::time::Instant;
@@ -33,8 +32,9 @@ use crate::host::session::{
 };
 use crate::host::trace::{TraceItem, TraceSink};
 use crate::host::{Host, HostOptions};
-use crate::rt::bench::{BenchError, connect_robot, interrupt, netft_link_config, transport_config};
 use crate::rt::cellconfig::CellConfig;
+use crate::rt::peers::{HostRobot, HostSensor};
+use crate::rt::sigint::Sigint;
 
 pub use stats::LoopStats;
 
@@ -50,39 +50,16 @@ pub use adapters::fanuc::transport::RobotStream;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RunnerError {
-    /// A device endpoint could not be reached.
-    #[error("{endpoint} {addr}: {source}")]
-    Connect {
-        /// Which endpoint (`fanuc-motion`, `fanuc-state`, `fanuc-serial`).
-        endpoint: &'static str,
-        /// The address or path.
-        addr: String,
-        /// The cause.
-        source: io::Error,
-    },
+    /// The robot could not be reached (the error names the endpoint: `fanuc-motion`,
+    /// `fanuc-state`, `fanuc-serial`).
+    #[error(transparent)]
+    Robot(#[from] adapters::fanuc::transport::TransportError),
     /// The Net F/T box's configuration could not be read or its socket set up.
     #[error("net f/t: {0}")]
     Netft(#[from] adapters::netft::transport::TransportError),
     /// The session refused its configuration.
     #[error("session: {0}")]
     Session(#[from] SessionError),
-}
-
-impl From<BenchError> for RunnerError {
-    fn from(e: BenchError) -> Self {
-        match e {
-            BenchError::Connect {
-                endpoint,
-                addr,
-                source,
-            } => Self::Connect {
-                endpoint,
-                addr,
-                source,
-            },
-            BenchError::Netft(e) => Self::Netft(e),
-        }
-    }
 }
 
 impl RunnerError {
@@ -108,14 +85,14 @@ enum Read {
     Interrupt,
 }
 
-/// A live connection to a cell: the robot stream(s), the RDT socket and both pure links.
-pub struct Connection {
+/// A live connection to a cell: both device drivers, on one clock, around the host (which holds
+/// both pure links and the session).
+pub struct CellConnection {
     epoch: Instant,
     host: Host,
-    robot: RobotIo,
-    rdt: RdtSocket,
-    device: DeviceConfig,
-    sigint: Option<tokio::signal::unix::Signal>,
+    robot: FanucDriver,
+    netft: NetftDriver,
+    sigint: Sigint,
     stats: LoopStats,
     last_arrival: Option<Instant>,
     /// The rest between two trials (`[protocol] rest_s`).
@@ -124,10 +101,10 @@ pub struct Connection {
     last_trial_end: Option<Duration>,
 }
 
-impl std::fmt::Debug for Connection {
+impl std::fmt::Debug for CellConnection {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Connection")
-            .field("device", &self.device)
+        f.debug_struct("CellConnection")
+            .field("netft", self.netft.config())
             .finish_non_exhaustive()
     }
 }
@@ -208,43 +185,30 @@ impl Progress for NoProgress {
     fn phase(&mut self, _mode: Mode, _phase: Phase, _elapsed: Duration) {}
 }
 
-pub(crate) fn mode_name(mode: Mode) -> &'static str {
-    match mode {
-        Mode::Static => "static",
-        _ => "autonomous",
-    }
-}
-
-impl Connection {
-    /// Connects to the robot (TCP or serial) and the Net F/T box (configuration discovery over HTTP
-    /// or TCP READCALINFO, then the RDT socket) and starts the RDT stream. Nothing moves.
+impl CellConnection {
+    /// Connects to the robot (TCP or serial) and opens the Net F/T box (configuration discovery
+    /// over HTTP or TCP READCALINFO, then the RDT socket), each through its driver, and starts the
+    /// RDT stream. Nothing moves.
     pub async fn connect(cell: &CellConfig) -> Result<Self, RunnerError> {
-        let robot = connect_robot(&cell.fanuc).await?;
-        let device = discover_config(&transport_config(&cell.netft)).await?;
-        let rdt = RdtSocket::open(
-            SocketAddr::new(cell.netft.box_ip, cell.netft.rdt_port),
-            cell.netft.rcvbuf_bytes,
-            DRAIN_BATCH_MAX,
-        )?;
         let epoch = Instant::now();
-        let netft = NetftLink::new(netft_link_config(&device, &cell.netft), Duration::ZERO);
-        let fanuc = FanucLink::new(cell.fanuc.link_config(&cell.geometry), Duration::ZERO);
-        let sigint = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()).ok();
+        let robot = FanucDriver::open(&cell.fanuc.address(), epoch).await?;
+        let netft = NetftDriver::open(&cell.netft.transport_config(), epoch).await?;
+        let sensor_link = netft.link(cell.netft.link_config());
+        let fanuc = FanucLink::new(cell.fanuc.link_config(&cell.geometry), epoch.elapsed());
         // The runner always traces raw bytes; the recorder keeps them when `recording.raw_bytes`
         // is on.
         let host = Host::new(
             epoch.elapsed(),
             fanuc,
-            netft,
+            sensor_link,
             HostOptions { record_raw: true },
         );
         Ok(Self {
             epoch,
             host,
             robot,
-            rdt,
-            device,
-            sigint,
+            netft,
+            sigint: Sigint::new(),
             stats: LoopStats::default(),
             last_arrival: None,
             rest: Duration::from_secs_f64(cell.protocol.rest_s),
@@ -259,7 +223,7 @@ impl Connection {
 
     /// The Net F/T configuration in use.
     pub fn netft_config(&self) -> &DeviceConfig {
-        &self.device
+        self.netft.config()
     }
 
     /// The Fanuc link (read-only).
@@ -267,24 +231,19 @@ impl Connection {
         self.host.fanuc()
     }
 
-    /// Waits for one IO event or the earliest deadline, and feeds what arrived to the pure links.
+    /// Waits for one IO event or the earliest deadline, and feeds what arrived to the host through
+    /// the device's driver.
     async fn wait(&mut self, sink: &mut dyn TraceSink, deadline: Option<Duration>) -> Wake {
         let mut at = self.host.poll_timeout();
         if let Some(d) = deadline {
             at = at.min(d);
         }
-        let sleep_until = self.epoch + at;
         let read = tokio::select! {
             biased;
-            () = interrupt(&mut self.sigint) => Read::Interrupt,
-            r = self.rdt.readable() => {
-                if let Err(e) = r {
-                    tracing::debug!(error = %e, "RDT socket");
-                }
-                Read::Datagrams
-            }
+            () = self.sigint.recv() => Read::Interrupt,
+            () = self.netft.readable() => Read::Datagrams,
             r = self.robot.read() => Read::Robot(r),
-            () = tokio::time::sleep_until(sleep_until) => Read::Timer,
+            () = sleep_until(Some(self.epoch + at)) => Read::Timer,
         };
         match read {
             Read::Interrupt => Wake::Interrupt,
@@ -295,13 +254,12 @@ impl Connection {
                     self.stats
                         .datagram_gap(arrived.saturating_duration_since(last));
                 }
-                let epoch = self.epoch;
-                let host = &mut self.host;
-                let before = *self.rdt.counters();
-                let batch = self
-                    .rdt
-                    .drain(|bytes| host.handle_sensor_datagram(epoch.elapsed(), bytes, sink));
-                let after = self.rdt.counters();
+                let before = *self.netft.socket_counters();
+                let batch = self.netft.feed(&mut HostSensor {
+                    host: &mut self.host,
+                    sink,
+                });
+                let after = self.netft.socket_counters();
                 self.stats.datagrams += after.datagrams - before.datagrams;
                 self.stats.socket_errors += (after.socket_errors - before.socket_errors)
                     + (after.connection_refused - before.connection_refused);
@@ -309,31 +267,32 @@ impl Connection {
                 Wake::Datagrams { arrived }
             }
             Read::Robot(read) => {
-                let now = self.now();
-                match read {
-                    RobotRead::Bytes { port, len } => {
-                        self.host
-                            .handle_robot_bytes(now, port, self.robot.bytes(port, len), sink);
-                    }
-                    RobotRead::Closed { port } => self.host.handle_robot_closed(now, port, sink),
-                }
+                self.robot.feed(
+                    read,
+                    &mut HostRobot {
+                        host: &mut self.host,
+                        sink,
+                    },
+                );
                 Wake::Robot
             }
         }
     }
 
-    /// Writes what the host transmits.
+    /// Writes what the host transmits, through each device's driver.
     async fn flush(&mut self, sink: &mut dyn TraceSink) {
-        while let Some(bytes) = self.host.poll_robot_transmit(self.now(), sink) {
-            if self.robot.write(&bytes).await.is_err() {
-                // The stream is gone: the host sees the motion port close.
-                let now = self.now();
-                self.host.handle_robot_closed(now, Port::Motion, sink);
-            }
-        }
-        while let Some(request) = self.host.poll_sensor_transmit(self.now(), sink) {
-            self.rdt.send(&request).await;
-        }
+        self.robot
+            .flush(&mut HostRobot {
+                host: &mut self.host,
+                sink: &mut *sink,
+            })
+            .await;
+        self.netft
+            .flush(&mut HostSensor {
+                host: &mut self.host,
+                sink,
+            })
+            .await;
     }
 
     /// Services the host without a trial (it keeps the latest sample and notes faults) and writes
@@ -377,14 +336,14 @@ impl Connection {
         let netft_notes = standby
             .netft_notes
             .iter()
-            .map(crate::host::words::netft_event)
+            .map(ToString::to_string)
             .collect();
         let fanuc = self.host.fanuc();
         let status = fanuc.latest_status().map(|(_, s)| s);
         let state: Option<CartState> = fanuc.latest_state().map(|(_, s)| s);
         ProbeReport {
-            netft_config: self.device.clone(),
-            rcvbuf_granted_bytes: self.rdt.granted_rcvbuf_bytes(),
+            netft_config: self.netft.config().clone(),
+            rcvbuf_granted_bytes: self.netft.granted_rcvbuf_bytes(),
             samples,
             sample_rate_hz: if elapsed.as_secs_f64() > 0.0 {
                 samples as f64 / elapsed.as_secs_f64()
@@ -399,7 +358,7 @@ impl Connection {
                 let p = s.pose;
                 [p.x_mm, p.y_mm, p.z_mm, p.w_deg, p.p_deg, p.r_deg].map(f64::from)
             }),
-            fanuc_latched: fanuc.latched().map(crate::host::words::fanuc_fault),
+            fanuc_latched: fanuc.latched().map(ToString::to_string),
             netft_notes,
             elapsed_s: elapsed.as_secs_f64(),
         }
@@ -428,7 +387,7 @@ impl Connection {
 
     /// Runs one trial to its end (or until interrupted) and returns how it ended. The links stay
     /// up for the next trial. A trial that follows another on this connection first rests
-    /// ([`Connection::rest`]); Ctrl-C during the rest ends the trial before anything moves.
+    /// ([`CellConnection::rest`]); Ctrl-C during the rest ends the trial before anything moves.
     pub async fn run_trial(
         &mut self,
         config: &SessionConfig,
@@ -554,7 +513,12 @@ impl Connection {
         let now = self.now();
         self.host.stop_sensor(now);
         self.flush(sink).await;
-        self.robot.shutdown().await;
+        self.robot
+            .close(&mut HostRobot {
+                host: &mut self.host,
+                sink,
+            })
+            .await;
         self.stats
     }
 
@@ -564,7 +528,7 @@ impl Connection {
             .standby()
             .fanuc_events
             .iter()
-            .map(crate::host::words::fanuc_event)
+            .map(ToString::to_string)
             .collect()
     }
 }
@@ -591,7 +555,7 @@ impl TraceSink for Watched<'_, '_> {
             TraceItem::Request(RobotRequest::Move { .. }) => self.watch.moved = true,
             TraceItem::Event(SessionEvent::Controller(Event::PhaseChanged { phase, .. })) => {
                 let mode = self.watch.mode;
-                tracing::info!(mode = mode_name(mode), ?phase, "phase");
+                tracing::info!(mode = mode.name(), ?phase, "phase");
                 self.watch
                     .progress
                     .phase(mode, *phase, t.saturating_sub(self.watch.t0));
