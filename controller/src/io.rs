@@ -23,6 +23,14 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// Its short, stable name: the snake_case tag it serialises with (`static`, `autonomous`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Static => "static",
+            Self::Autonomous { .. } => "autonomous",
+        }
+    }
+
     /// The autonomous trial that follows a static one at the same site: the static stiffness as its
     /// threshold, the static surface estimate carried. `None` if the static trial gave no stiffness.
     #[must_use]
@@ -106,6 +114,22 @@ pub enum MoveKind {
     Retract,
 }
 
+impl MoveKind {
+    /// Its short, stable name: the snake_case tag it serialises with (`to_start`, `approach`,
+    /// `static_step`, `seed`, `step`, `lateral`, `retract`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ToStart => "to_start",
+            Self::Approach => "approach",
+            Self::StaticStep => "static_step",
+            Self::Seed => "seed",
+            Self::Step => "step",
+            Self::Lateral => "lateral",
+            Self::Retract => "retract",
+        }
+    }
+}
+
 /// A robot command.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -149,6 +173,23 @@ pub enum Phase {
     Retracting,
     /// Done; nothing moves any more.
     Finished,
+}
+
+impl std::fmt::Display for Phase {
+    /// The phase in words (`moving to the start pose`, `palpating`, …).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::MovingToStart => "moving to the start pose",
+            Self::Approaching => "approaching",
+            Self::StaticIndenting => "indenting",
+            Self::StaticSettling => "settling",
+            Self::StaticMeasuring => "measuring",
+            Self::Seeding => "seeding",
+            Self::Palpating => "palpating",
+            Self::Retracting => "retracting",
+            Self::Finished => "finished",
+        })
+    }
 }
 
 /// One autonomous iteration, reported when its budget ends.
@@ -490,4 +531,44 @@ pub enum Output {
     Event(Event),
     /// The trial is over; nothing follows.
     Finished(Outcome),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Serialize)]
+    struct Tagged {
+        kind: MoveKind,
+    }
+
+    #[test]
+    fn every_move_kind_is_named_as_it_serialises() {
+        let kinds = [
+            MoveKind::ToStart,
+            MoveKind::Approach,
+            MoveKind::StaticStep,
+            MoveKind::Seed,
+            MoveKind::Step,
+            MoveKind::Lateral,
+            MoveKind::Retract,
+        ];
+        for kind in kinds {
+            let text = toml::to_string(&Tagged { kind }).expect("toml");
+            assert_eq!(text.trim(), format!("kind = \"{}\"", kind.name()));
+        }
+        assert_eq!(MoveKind::ToStart.name(), "to_start");
+    }
+
+    #[test]
+    fn modes_are_named_by_their_tag() {
+        assert_eq!(Mode::Static.name(), "static");
+        let autonomous = Mode::Autonomous {
+            threshold_kpa: 40.0,
+            surface_z_mm: None,
+        };
+        assert_eq!(autonomous.name(), "autonomous");
+        let text = toml::to_string(&autonomous).expect("toml");
+        assert!(text.contains("[autonomous]"), "{text}");
+    }
 }

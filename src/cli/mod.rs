@@ -5,7 +5,8 @@
 //! One file per subcommand; this one holds the clap definitions and the dispatch (the bench tools'
 //! own subcommands are defined in their files). Helpers shared by the trial commands are in
 //! `common`, the trial plan in `trials`, the probe report in `probe`. Human output has units and
-//! fixed precision and no Rust `Debug` text (`crate::host::words`); `--json` carries the values.
+//! fixed precision and no Rust `Debug` text (the types' `Display`, and
+//! `crate::host::fixed_precision` for plain numbers); `--json` carries the values.
 
 mod check;
 mod common;

@@ -166,10 +166,7 @@ impl TrialSummary {
         clock: &'static str,
         interrupted: bool,
     ) -> Self {
-        let mode_name = match mode {
-            Mode::Static => "static",
-            _ => "autonomous",
-        };
+        let mode_name = mode.name();
         let (name, reason) = match (outcome, interrupted) {
             (_, true) => (
                 "interrupted".to_owned(),

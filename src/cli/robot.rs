@@ -479,12 +479,7 @@ async fn status(args: &RobotArgs, duration: Option<f64>, rate: f64, json: bool) 
                     && latched != last_latch
                     && let Some(f) = &latched
                 {
-                    let _ = writeln!(
-                        out,
-                        "{}link latched: {}",
-                        if tty { "\n" } else { "" },
-                        f
-                    );
+                    let _ = writeln!(out, "{}link latched: {}", if tty { "\n" } else { "" }, f);
                 }
                 last_latch = latched;
                 rows += 1;

@@ -9,9 +9,11 @@ use adapters::fanuc::link::{
     Event as FanucEvent, Fault as FanucFault, Link as FanucLink, MoveError,
 };
 use adapters::fanuc::wire::{Pose, Termination};
-use adapters::netft::link::{Event as NetftEvent, Fault as NetftFault, Order};
-use serde::ser::{Serialize, SerializeStructVariant, Serializer};
+use adapters::netft::link::{Event as NetftEvent, Fault as NetftFault, FaultKind, Order};
+use adapters::netft::wire::Status;
+use serde::Serialize;
 
+use crate::host::fixed_precision::position_mm as position_mm_text;
 use crate::host::frames::{Wpr, Wrench, position_of};
 use crate::host::session::{RobotRequest, Session};
 
@@ -22,82 +24,252 @@ const QUEUED_MAX: usize = 8;
 /// Most notes held between drains.
 const NOTES_MAX: usize = 1024;
 
-/// Something the glue noticed that is not a session input (for the recording and diagnostics).
+/// Something the bridge noticed that is not a session input (for the recording and diagnostics).
 ///
-/// Typed; it serialises as `{"<kind>": {"what": "<text>"}}` (the event's `Debug` text), which is
-/// what recordings and trace hashes hold.
-#[derive(Debug, Clone, PartialEq)]
+/// Typed, with an encoding of its own: every variant and field below names itself for serde, so
+/// renaming a Rust item, or a change to the links' own types or derives, moves neither a recording
+/// nor the world's trace hash; only a change to these names, shapes or the variants' order does
+/// (`a_note_encodes_by_its_explicit_names` pins them). [`std::fmt::Display`] is its rendering for
+/// people (the links' own words).
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum GlueNote {
-    /// A Net F/T condition that does not end the trial (a malformed datagram, a stall of the
-    /// device counter, an unexpected restart, a latched threshold).
-    SensorWarning {
-        /// The link's fault.
-        fault: NetftFault,
-    },
-    /// A Net F/T event worth recording that is not a fault (streaming began, a fault cleared, the
-    /// link's tare).
-    SensorInfo {
-        /// The link's event.
-        event: NetftEvent,
-    },
+    /// A Net F/T condition that does not end the trial.
+    #[serde(rename = "sensor_warning")]
+    SensorWarning(SensorWarning),
+    /// A Net F/T event worth recording that is not a fault.
+    #[serde(rename = "sensor_info")]
+    SensorInfo(SensorInfo),
     /// A Fanuc link event that does not end the trial.
-    RobotInfo {
-        /// What happened.
-        event: RobotInfo,
-    },
+    #[serde(rename = "robot_info")]
+    RobotInfo(RobotInfo),
     /// A new robot state was forwarded to the session.
+    #[serde(rename = "robot_state")]
     RobotState {
         /// Tool position, user frame, millimetres.
+        #[serde(rename = "position_mm")]
         position_mm: [f64; 3],
         /// Tool orientation.
+        #[serde(rename = "wpr")]
         wpr: Wpr,
         /// Whether the robot reports motion.
+        #[serde(rename = "in_motion")]
         in_motion: bool,
     },
 }
 
-/// A Fanuc link event the bridge records without passing it to the session.
-#[derive(Debug, Clone, PartialEq)]
-pub enum RobotInfo {
-    /// The robot accepted RESET: the link is armed.
-    Armed,
-    /// Another link event (a PING reply, dropped events).
-    Link(FanucEvent),
+/// A Net F/T fault that does not end the trial: a latched threshold, a stall of the device
+/// counter, an unexpected restart, a malformed datagram. Every other fault ends it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum SensorWarning {
+    /// A monitor condition (threshold) latched.
+    #[serde(rename = "monitor_latched")]
+    MonitorLatched {
+        /// The status word.
+        #[serde(rename = "status")]
+        status: u32,
+    },
+    /// ft_sequence did not advance between two in-order records.
+    #[serde(rename = "ft_stall")]
+    FtStall {
+        /// The repeated ft_sequence.
+        #[serde(rename = "ft_sequence")]
+        ft_sequence: u32,
+    },
+    /// The stream restarted at 1 without a start request.
+    #[serde(rename = "unexpected_restart")]
+    UnexpectedRestart {
+        /// The rdt_sequence seen.
+        #[serde(rename = "rdt_sequence")]
+        rdt_sequence: u32,
+    },
+    /// A datagram that does not decode.
+    #[serde(rename = "malformed")]
+    Malformed {
+        /// Its length.
+        #[serde(rename = "len_bytes")]
+        len_bytes: usize,
+    },
 }
 
-impl RobotInfo {
-    fn text(&self) -> String {
+impl SensorWarning {
+    /// The warning a link fault is, or `None` for a fault that ends the trial.
+    pub fn of(fault: &NetftFault) -> Option<Self> {
+        match *fault {
+            NetftFault::MonitorLatched { status } => {
+                Some(Self::MonitorLatched { status: status.0 })
+            }
+            NetftFault::FtStall { ft_sequence } => Some(Self::FtStall { ft_sequence }),
+            NetftFault::UnexpectedRestart { rdt_sequence } => {
+                Some(Self::UnexpectedRestart { rdt_sequence })
+            }
+            NetftFault::Malformed { len_bytes } => Some(Self::Malformed { len_bytes }),
+            _ => None,
+        }
+    }
+
+    /// The link fault it was.
+    pub fn fault(self) -> NetftFault {
         match self {
-            Self::Armed => "armed".into(),
-            Self::Link(event) => format!("{event:?}"),
+            Self::MonitorLatched { status } => NetftFault::MonitorLatched {
+                status: Status(status),
+            },
+            Self::FtStall { ft_sequence } => NetftFault::FtStall { ft_sequence },
+            Self::UnexpectedRestart { rdt_sequence } => {
+                NetftFault::UnexpectedRestart { rdt_sequence }
+            }
+            Self::Malformed { len_bytes } => NetftFault::Malformed { len_bytes },
         }
     }
 }
 
-impl Serialize for GlueNote {
-    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        let what = |serializer: S, index: u32, kind: &'static str, text: String| {
-            let mut v = serializer.serialize_struct_variant("GlueNote", index, kind, 1)?;
-            v.serialize_field("what", &text)?;
-            v.end()
-        };
+impl std::fmt::Display for SensorWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.fault().fmt(f)
+    }
+}
+
+/// A Net F/T event worth recording that is neither a sample nor a fault.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub enum SensorInfo {
+    /// The first valid record after a start or a stale period.
+    #[serde(rename = "streaming")]
+    Streaming,
+    /// A status fault or staleness ended.
+    #[serde(rename = "cleared")]
+    Cleared {
+        /// What ended.
+        #[serde(rename = "condition")]
+        condition: SensorCondition,
+    },
+    /// The link's own tare finished.
+    #[serde(rename = "tare_done")]
+    TareDone {
+        /// The bias, N and N·m.
+        #[serde(rename = "bias")]
+        bias: [f64; 6],
+        /// Samples averaged.
+        #[serde(rename = "samples")]
+        samples: u32,
+    },
+    /// The link's own tare window closed without a sample.
+    #[serde(rename = "tare_failed")]
+    TareFailed,
+}
+
+/// A Net F/T condition that can clear.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum SensorCondition {
+    /// Saturation.
+    #[serde(rename = "saturation")]
+    Saturation,
+    /// Device error bits.
+    #[serde(rename = "device_error")]
+    DeviceError,
+    /// A latched monitor condition.
+    #[serde(rename = "monitor_latched")]
+    MonitorLatched,
+    /// Staleness or disconnection.
+    #[serde(rename = "stale")]
+    Stale,
+}
+
+impl SensorInfo {
+    /// The note an event other than a sample or a fault is (`None`: one this build does not
+    /// record).
+    pub fn of(event: &NetftEvent) -> Option<Self> {
+        Some(match *event {
+            NetftEvent::Streaming => Self::Streaming,
+            NetftEvent::Cleared(kind) => Self::Cleared {
+                condition: match kind {
+                    FaultKind::Saturation => SensorCondition::Saturation,
+                    FaultKind::DeviceError => SensorCondition::DeviceError,
+                    FaultKind::MonitorLatched => SensorCondition::MonitorLatched,
+                    FaultKind::Stale => SensorCondition::Stale,
+                    _ => return None,
+                },
+            },
+            NetftEvent::TareDone { bias, samples } => Self::TareDone { bias, samples },
+            NetftEvent::TareFailed => Self::TareFailed,
+            _ => return None,
+        })
+    }
+
+    /// The link event it was.
+    pub fn event(self) -> NetftEvent {
         match self {
-            Self::SensorWarning { fault } => {
-                what(serializer, 0, "sensor_warning", format!("{fault:?}"))
-            }
-            Self::SensorInfo { event } => what(serializer, 1, "sensor_info", format!("{event:?}")),
-            Self::RobotInfo { event } => what(serializer, 2, "robot_info", event.text()),
+            Self::Streaming => NetftEvent::Streaming,
+            Self::Cleared { condition } => NetftEvent::Cleared(match condition {
+                SensorCondition::Saturation => FaultKind::Saturation,
+                SensorCondition::DeviceError => FaultKind::DeviceError,
+                SensorCondition::MonitorLatched => FaultKind::MonitorLatched,
+                SensorCondition::Stale => FaultKind::Stale,
+            }),
+            Self::TareDone { bias, samples } => NetftEvent::TareDone { bias, samples },
+            Self::TareFailed => NetftEvent::TareFailed,
+        }
+    }
+}
+
+impl std::fmt::Display for SensorInfo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.event().fmt(f)
+    }
+}
+
+/// A Fanuc link event the bridge records without passing it to the session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum RobotInfo {
+    /// The robot accepted RESET: the link is armed.
+    #[serde(rename = "armed")]
+    Armed,
+    /// The robot answered a PING.
+    #[serde(rename = "pong")]
+    Pong,
+    /// The link's event queue was full.
+    #[serde(rename = "events_dropped")]
+    EventsDropped {
+        /// Events dropped.
+        #[serde(rename = "count")]
+        count: u64,
+    },
+}
+
+impl RobotInfo {
+    /// The link event it was.
+    pub fn event(self) -> FanucEvent {
+        match self {
+            Self::Armed => FanucEvent::Armed,
+            Self::Pong => FanucEvent::Pong,
+            Self::EventsDropped { count } => FanucEvent::EventsDropped { count },
+        }
+    }
+}
+
+impl std::fmt::Display for RobotInfo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.event().fmt(f)
+    }
+}
+
+impl std::fmt::Display for GlueNote {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::SensorWarning(w) => write!(f, "net f/t: {w}"),
+            Self::SensorInfo(i) => write!(f, "net f/t: {i}"),
+            Self::RobotInfo(i) => write!(f, "robot link: {i}"),
             Self::RobotState {
                 position_mm,
                 wpr,
                 in_motion,
-            } => {
-                let mut v = serializer.serialize_struct_variant("GlueNote", 3, "robot_state", 3)?;
-                v.serialize_field("position_mm", position_mm)?;
-                v.serialize_field("wpr", wpr)?;
-                v.serialize_field("in_motion", in_motion)?;
-                v.end()
-            }
+            } => write!(
+                f,
+                "robot at {}, w {:.3} p {:.3} r {:.3} deg, {}",
+                position_mm_text(*position_mm),
+                wpr.w_deg,
+                wpr.p_deg,
+                wpr.r_deg,
+                if *in_motion { "moving" } else { "still" }
+            ),
         }
     }
 }
@@ -156,9 +328,7 @@ impl FanucBridge {
 
     fn armed_note(&mut self) {
         self.rearming = false;
-        self.note(GlueNote::RobotInfo {
-            event: RobotInfo::Armed,
-        });
+        self.note(GlueNote::RobotInfo(RobotInfo::Armed));
     }
 
     fn note(&mut self, note: GlueNote) {
@@ -319,9 +489,12 @@ impl FanucBridge {
                     session
                         .on_robot_fault(now, format!("robot refused re-arm (alarm {alarm_code})"));
                 }
-                other => self.note(GlueNote::RobotInfo {
-                    event: RobotInfo::Link(other),
-                }),
+                FanucEvent::Pong => self.note(GlueNote::RobotInfo(RobotInfo::Pong)),
+                FanucEvent::EventsDropped { count } => {
+                    self.note(GlueNote::RobotInfo(RobotInfo::EventsDropped { count }))
+                }
+                // An event this build does not know is not the session's.
+                _ => {}
             }
         }
         while let Some(request) = self.queued.pop_front() {
@@ -355,26 +528,14 @@ pub fn netft_event(
                 None,
             )
         }
-        NetftEvent::Fault(fault) => match fault {
-            NetftFault::Saturation { .. }
-            | NetftFault::DeviceError { .. }
-            | NetftFault::Stale { .. }
-            | NetftFault::Disconnected { .. }
-            | NetftFault::Reboot { .. } => {
-                session.on_sensor_fault(
-                    now,
-                    format!("net f/t: {}", super::words::netft_fault(fault)),
-                );
+        NetftEvent::Fault(fault) => match SensorWarning::of(fault) {
+            Some(warning) => (None, Some(GlueNote::SensorWarning(warning))),
+            None => {
+                session.on_sensor_fault(now, format!("net f/t: {fault}"));
                 (None, None)
             }
-            other => (None, Some(GlueNote::SensorWarning { fault: *other })),
         },
-        other => (
-            None,
-            Some(GlueNote::SensorInfo {
-                event: other.clone(),
-            }),
-        ),
+        other => (None, SensorInfo::of(other).map(GlueNote::SensorInfo)),
     }
 }
 
@@ -422,13 +583,7 @@ mod tests {
             );
             robot.connect(now, Port::Motion);
             robot.connect(now, Port::State);
-            let link = FanucLink::new(
-                LinkConfig {
-                    envelope: geometry.envelope(),
-                    ..LinkConfig::default()
-                },
-                now,
-            );
+            let link = FanucLink::new(LinkConfig::new(geometry.envelope()), now);
             Self {
                 now,
                 robot,
@@ -469,11 +624,7 @@ mod tests {
             for _ in 0..ms {
                 self.step();
                 while let Some(note) = self.bridge.poll_note() {
-                    if note
-                        == (GlueNote::RobotInfo {
-                            event: RobotInfo::Armed,
-                        })
-                    {
+                    if note == GlueNote::RobotInfo(RobotInfo::Armed) {
                         self.armed_notes += 1;
                     }
                 }
@@ -638,25 +789,124 @@ mod tests {
     }
 
     #[test]
-    fn a_note_is_recorded_as_its_kind_and_text() {
+    fn a_note_encodes_by_its_explicit_names() {
+        use serde_json::json;
+        // These names are what recordings and the world's trace hash hold: a change here is a
+        // change of both.
         let note = |n: GlueNote| serde_json::to_value(&n).unwrap();
         assert_eq!(
-            note(GlueNote::RobotInfo {
-                event: RobotInfo::Armed
-            }),
-            serde_json::json!({"robot_info": {"what": "armed"}})
+            note(GlueNote::RobotInfo(RobotInfo::Armed)),
+            json!({"robot_info": "armed"})
         );
         assert_eq!(
-            note(GlueNote::RobotInfo {
-                event: RobotInfo::Link(FanucEvent::Armed)
-            }),
-            serde_json::json!({"robot_info": {"what": "Armed"}})
+            note(GlueNote::RobotInfo(RobotInfo::Pong)),
+            json!({"robot_info": "pong"})
         );
         assert_eq!(
-            note(GlueNote::SensorWarning {
-                fault: NetftFault::Malformed { len_bytes: 10 }
+            note(GlueNote::RobotInfo(RobotInfo::EventsDropped { count: 3 })),
+            json!({"robot_info": {"events_dropped": {"count": 3}}})
+        );
+        let warnings = [
+            (
+                SensorWarning::MonitorLatched { status: 0x1_0000 },
+                json!({"monitor_latched": {"status": 0x1_0000}}),
+            ),
+            (
+                SensorWarning::FtStall { ft_sequence: 7 },
+                json!({"ft_stall": {"ft_sequence": 7}}),
+            ),
+            (
+                SensorWarning::UnexpectedRestart { rdt_sequence: 1 },
+                json!({"unexpected_restart": {"rdt_sequence": 1}}),
+            ),
+            (
+                SensorWarning::Malformed { len_bytes: 10 },
+                json!({"malformed": {"len_bytes": 10}}),
+            ),
+        ];
+        for (warning, expected) in warnings {
+            assert_eq!(
+                note(GlueNote::SensorWarning(warning)),
+                json!({ "sensor_warning": expected })
+            );
+            assert_eq!(SensorWarning::of(&warning.fault()), Some(warning));
+        }
+        let infos = [
+            (SensorInfo::Streaming, json!("streaming")),
+            (
+                SensorInfo::Cleared {
+                    condition: SensorCondition::Stale,
+                },
+                json!({"cleared": {"condition": "stale"}}),
+            ),
+            (
+                SensorInfo::TareDone {
+                    bias: [0.5, 0.0, -1.0, 0.0, 0.0, 0.25],
+                    samples: 20,
+                },
+                json!({"tare_done": {"bias": [0.5, 0.0, -1.0, 0.0, 0.0, 0.25], "samples": 20}}),
+            ),
+            (SensorInfo::TareFailed, json!("tare_failed")),
+        ];
+        for (info, expected) in infos {
+            assert_eq!(
+                note(GlueNote::SensorInfo(info)),
+                json!({ "sensor_info": expected })
+            );
+            assert_eq!(SensorInfo::of(&info.event()), Some(info));
+        }
+        assert_eq!(
+            note(GlueNote::RobotState {
+                position_mm: [400.0, 0.0, 41.5],
+                wpr: Wpr {
+                    w_deg: 180.0,
+                    p_deg: 0.0,
+                    r_deg: 0.0
+                },
+                in_motion: true,
             }),
-            serde_json::json!({"sensor_warning": {"what": "Malformed { len_bytes: 10 }"}})
+            json!({"robot_state": {
+                "position_mm": [400.0, 0.0, 41.5],
+                "wpr": {"w_deg": 180.0, "p_deg": 0.0, "r_deg": 0.0},
+                "in_motion": true
+            }})
+        );
+    }
+
+    #[test]
+    fn a_note_reads_in_the_links_own_words() {
+        assert_eq!(
+            GlueNote::SensorWarning(SensorWarning::FtStall { ft_sequence: 7 }).to_string(),
+            "net f/t: ft_sequence stalled at 7"
+        );
+        assert_eq!(
+            GlueNote::SensorInfo(SensorInfo::Cleared {
+                condition: SensorCondition::Stale
+            })
+            .to_string(),
+            "net f/t: staleness cleared"
+        );
+        assert_eq!(
+            GlueNote::RobotInfo(RobotInfo::Pong).to_string(),
+            "robot link: PING answered"
+        );
+        let state = GlueNote::RobotState {
+            position_mm: [400.0, 0.0, 0.1 + 0.2],
+            wpr: Wpr {
+                w_deg: 180.0,
+                p_deg: 0.0,
+                r_deg: 0.0,
+            },
+            in_motion: false,
+        };
+        assert_eq!(
+            state.to_string(),
+            "robot at (400.000, 0.000, 0.300) mm, w 180.000 p 0.000 r 0.000 deg, still"
+        );
+        // The faults that end a trial are not warnings.
+        assert_eq!(
+            SensorWarning::of(&NetftFault::Disconnected { attempts: 3 }),
+            None
         );
     }
 }

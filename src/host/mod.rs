@@ -33,13 +33,13 @@
 //! reads a clock, never blocks and draws no random number.
 
 pub mod checkpoint;
+pub mod fixed_precision;
 pub mod frames;
 pub mod geometry;
 pub mod glue;
 pub mod safety;
 pub mod session;
 pub mod trace;
-pub mod words;
 
 #[cfg(test)]
 mod tests;
@@ -544,8 +544,7 @@ impl Trial {
         if latched != self.reported_latch.as_ref() {
             self.reported_latch = latched.cloned();
             if let Some(fault) = latched {
-                self.log
-                    .fault(format!("fanuc link: {}", words::fanuc_fault(fault)));
+                self.log.fault(format!("fanuc link: {fault}"));
             }
         }
     }
@@ -596,8 +595,8 @@ impl Trial {
                 );
             }
             if let Some(note) = note {
-                if let GlueNote::SensorWarning { fault } = &note {
-                    log.fault(format!("net f/t: {}", words::netft_fault(fault)));
+                if let GlueNote::SensorWarning(warning) = &note {
+                    log.fault(format!("net f/t: {warning}"));
                 }
                 sink.record(now, TraceItem::Note(&note));
             }

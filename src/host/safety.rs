@@ -202,7 +202,7 @@ pub enum Violation {
         surface_z_mm: f64,
     },
     /// A target outside the Cartesian box.
-    #[error("target {target_mm:?} mm is outside the envelope")]
+    #[error("target {} is outside the safety monitor's box", crate::host::fixed_precision::position_mm(*.target_mm))]
     OutsideEnvelope {
         /// The target.
         target_mm: [f64; 3],
@@ -216,7 +216,7 @@ pub enum Violation {
         limit_mm: f64,
     },
     /// A target that is not a finite number.
-    #[error("target {target_mm:?} is not finite")]
+    #[error("target ({}, {}, {}) mm is not finite", .target_mm[0], .target_mm[1], .target_mm[2])]
     NonFiniteTarget {
         /// The target.
         target_mm: [f64; 3],

@@ -687,7 +687,7 @@ impl TraceSink for Recorder {
                         ..
                     } => CommandRecord {
                         seq: *seq,
-                        kind: format!("{kind:?}").to_lowercase(),
+                        kind: kind.name().into(),
                         x_mm: target_mm[0],
                         y_mm: target_mm[1],
                         z_mm: target_mm[2],

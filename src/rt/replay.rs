@@ -27,7 +27,6 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use adapters::fanuc::link::Port;
-use controller::Mode;
 use serde::Serialize;
 
 use crate::host::session::{RobotRequest, SessionError};
@@ -566,10 +565,7 @@ pub fn replay_sent(file: &Path, recorded: &Recorded) -> Result<(ReplayReport, Se
     let matches = fanuc_cmp.matches() && netft_cmp.matches();
     let report = ReplayReport {
         file: file.to_owned(),
-        mode: match cp.mode {
-            Mode::Static => "static",
-            _ => "autonomous",
-        },
+        mode: cp.mode.name(),
         inputs: recorded.inputs.len(),
         duration_s: last_t.saturating_sub(cp.t0).as_secs_f64(),
         requests: sink.requests,

@@ -53,14 +53,16 @@ impl Default for Envelope {
 #[non_exhaustive]
 pub enum EnvelopeError {
     /// A coordinate, speed or orientation is NaN or infinite.
-    #[error("non-finite value in field {field}")]
+    #[error("{field} is not a finite number")]
     NonFinite {
         /// The field.
         #[serde(with = "crate::fanuc::names")]
         field: crate::fanuc::names::Name,
     },
     /// Outside the absolute box.
-    #[error("{axis} = {value_mm} mm outside the box [{min_mm}, {max_mm}]")]
+    #[error(
+        "target {axis} {value_mm:.3} mm is outside the box {axis} {min_mm:.3} .. {max_mm:.3} mm"
+    )]
     OutsideBox {
         /// `x`, `y` or `z`.
         #[serde(with = "crate::fanuc::names")]
@@ -73,7 +75,7 @@ pub enum EnvelopeError {
         max_mm: f64,
     },
     /// Below the depth floor.
-    #[error("z = {z_mm} mm below the depth floor {floor_mm} mm")]
+    #[error("target z {z_mm:.3} mm is below the floor z {floor_mm:.3} mm")]
     BelowFloor {
         /// Target Z.
         z_mm: f64,
@@ -81,7 +83,7 @@ pub enum EnvelopeError {
         floor_mm: f64,
     },
     /// Step from the previous target too long.
-    #[error("step {step_mm} mm over the maximum {max_mm} mm")]
+    #[error("a step of {step_mm:.3} mm is over the step limit {max_mm:.3} mm")]
     StepTooLong {
         /// Step length.
         step_mm: f64,
@@ -89,7 +91,7 @@ pub enum EnvelopeError {
         max_mm: f64,
     },
     /// Speed not in (0, max].
-    #[error("speed {speed_mm_s} mm/s not in (0, {max_mm_s}]")]
+    #[error("speed {speed_mm_s:.3} mm/s is not in (0, {max_mm_s:.3}] mm/s")]
     Speed {
         /// Requested speed.
         speed_mm_s: f64,

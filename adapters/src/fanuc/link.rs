@@ -30,8 +30,8 @@ use thiserror::Error;
 use crate::fanuc::envelope::{Envelope, EnvelopeError};
 use crate::fanuc::wire::{
     Body, CartMove, CartState, CommType, Decoder, Frame, Heartbeat, JointTrajPt, MotionResult,
-    Ping, Pose, RejectReason, ReplyCode, Reset, RobotStatus, SEQ_STOP_TRAJECTORY, Termination,
-    WireError, msg_type,
+    MsgTypeName, Ping, Pose, RejectReason, ReplyCode, Reset, RobotStatus, SEQ_STOP_TRAJECTORY,
+    Termination, WireError, msg_type,
 };
 
 /// Default TCP port of the motion server (`S4:` on the robot).
@@ -49,6 +49,28 @@ pub enum Port {
     Motion,
     /// State server (STATUS, CART_STATE).
     State,
+}
+
+impl std::fmt::Display for Port {
+    /// `motion` or `state`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Motion => "motion",
+            Self::State => "state",
+        })
+    }
+}
+
+/// The age of the newest STATUS in words (`None`: none since arming).
+struct StatusAge(Option<u64>);
+
+impl std::fmt::Display for StatusAge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            Some(age_ms) => write!(f, "the newest STATUS is {age_ms} ms old"),
+            None => f.write_str("no STATUS since arming"),
+        }
+    }
 }
 
 /// Link configuration.
@@ -98,7 +120,7 @@ impl Default for LinkConfig {
 #[non_exhaustive]
 pub enum Fault {
     /// No frame on the motion port, or no STATUS, for longer than the peer timeout.
-    #[error("{port:?} peer silent for {silent_ms} ms")]
+    #[error("the robot's {port} port was silent for {silent_ms} ms")]
     PeerSilent {
         /// Which channel went silent.
         port: Port,
@@ -106,13 +128,13 @@ pub enum Fault {
         silent_ms: u64,
     },
     /// The transport reported a closed connection.
-    #[error("{port:?} connection closed")]
+    #[error("the robot's {port} connection closed")]
     Disconnected {
         /// Which channel.
         port: Port,
     },
     /// Bytes that do not decode (framing lost or a bad frame).
-    #[error("{port:?} framing: {error}")]
+    #[error("bytes on the {port} port do not decode: {error}")]
     Framing {
         /// Which channel.
         port: Port,
@@ -120,7 +142,7 @@ pub enum Fault {
         error: WireError,
     },
     /// A request got no reply in time.
-    #[error("no reply to msg_type {msg_type} seq {seq} within {waited_ms} ms")]
+    #[error("no reply to {} seq {seq} within {waited_ms} ms", MsgTypeName(*.msg_type))]
     ReplyTimeout {
         /// Request msg_type.
         msg_type: i32,
@@ -130,7 +152,7 @@ pub enum Fault {
         waited_ms: u64,
     },
     /// The robot rejected a move.
-    #[error("move {seq} rejected: {reason} (alarm {alarm_code})")]
+    #[error("the robot rejected move {seq}: {reason} (alarm {alarm_code})")]
     MoveRejected {
         /// Move seq.
         seq: i32,
@@ -140,7 +162,7 @@ pub enum Fault {
         alarm_code: i32,
     },
     /// A FAILURE reply after a SUCCESS for the same move (the reply-before-execution quirk).
-    #[error("move {seq} rejected after acceptance: {reason} (alarm {alarm_code})")]
+    #[error("the robot rejected move {seq} after accepting it: {reason} (alarm {alarm_code})")]
     LateRejection {
         /// Move seq.
         seq: i32,
@@ -150,7 +172,7 @@ pub enum Fault {
         alarm_code: i32,
     },
     /// The robot aborted a move (MOTION_DONE result 1).
-    #[error("move {seq} aborted (alarm {alarm_code})")]
+    #[error("the robot aborted move {seq} (alarm {alarm_code})")]
     MotionAborted {
         /// Move seq.
         seq: i32,
@@ -178,13 +200,13 @@ pub enum Fault {
         error_code: i32,
     },
     /// STATUS says motion not possible or drives off, without an alarm.
-    #[error("robot not ready: {status:?}")]
+    #[error("robot not ready: {}", .status.not_ready_because())]
     RobotNotReady {
         /// The STATUS.
         status: RobotStatus,
     },
     /// Robot heartbeat sequence not +1.
-    #[error("heartbeat seq {got}, expected {expected}")]
+    #[error("robot heartbeat seq {got}, expected {expected}")]
     HeartbeatGap {
         /// Expected seq.
         expected: i32,
@@ -192,7 +214,7 @@ pub enum Fault {
         got: i32,
     },
     /// A reply or notification that matches nothing sent.
-    #[error("unexpected msg_type {msg_type} seq {seq}")]
+    #[error("unexpected {} seq {seq} from the robot", MsgTypeName(*.msg_type))]
     Unexpected {
         /// msg_type.
         msg_type: i32,
@@ -200,7 +222,7 @@ pub enum Fault {
         seq: i32,
     },
     /// An outgoing move failed the envelope (a controller bug: refused and latched).
-    #[error("envelope: {0}")]
+    #[error("adapter envelope: {0}")]
     Envelope(EnvelopeError),
     /// [`Link::stop`] was called.
     #[error("stop requested")]
@@ -212,19 +234,19 @@ pub enum Fault {
 #[non_exhaustive]
 pub enum MoveError {
     /// Latched after a fault: re-arm first.
-    #[error("latched: {0}")]
+    #[error("the link is latched: {0}")]
     Latched(Fault),
     /// Never armed, or re-arm in progress.
-    #[error("not armed")]
+    #[error("the link is not armed")]
     NotArmed,
     /// No STATUS since arming, or the latest is older than `status_fresh_ms`.
-    #[error("status stale (age {age_ms:?} ms)")]
+    #[error("{}", StatusAge(*.age_ms))]
     StatusStale {
         /// Age of the latest STATUS (None: none since arming).
         age_ms: Option<u64>,
     },
     /// The latest STATUS does not allow motion.
-    #[error("robot not ready: {status:?}")]
+    #[error("robot not ready: {}", .status.not_ready_because())]
     RobotNotReady {
         /// The STATUS.
         status: RobotStatus,
@@ -236,10 +258,10 @@ pub enum MoveError {
         in_flight: usize,
     },
     /// No commanded target and no CART_STATE to measure the step from.
-    #[error("no reference pose for the step check")]
+    #[error("no robot pose to measure the step from")]
     NoPose,
     /// The envelope refused the target (also latches [`Fault::Envelope`]).
-    #[error("envelope: {0}")]
+    #[error("adapter envelope: {0}")]
     Envelope(EnvelopeError),
 }
 
@@ -284,6 +306,24 @@ pub enum Event {
         /// Count dropped.
         count: u64,
     },
+}
+
+impl std::fmt::Display for Event {
+    /// The event in words (`move 3 done at x 400.000 … deg`).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Armed => f.write_str("armed"),
+            Self::Latched(fault) => write!(f, "latched: {fault}"),
+            Self::ArmRefused { alarm_code } => {
+                write!(f, "the robot refused to arm (alarm {alarm_code})")
+            }
+            Self::MoveAccepted { seq } => write!(f, "move {seq} accepted"),
+            Self::MoveDone { seq, pose: Some(p) } => write!(f, "move {seq} done at {p}"),
+            Self::MoveDone { seq, pose: None } => write!(f, "move {seq} done"),
+            Self::Pong => f.write_str("PING answered"),
+            Self::EventsDropped { count } => write!(f, "{count} link events dropped"),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -48,6 +48,29 @@ pub mod msg_type {
     pub const MOTION_DONE: i32 = 1405;
 }
 
+/// A msg_type by name (`CART_MOVE`), or `msg_type N` for one this codec does not know.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MsgTypeName(pub i32);
+
+impl fmt::Display for MsgTypeName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let name = match self.0 {
+            msg_type::PING => "PING",
+            msg_type::JOINT_POSITION => "JOINT_POSITION",
+            msg_type::JOINT_TRAJ_PT => "JOINT_TRAJ_PT",
+            msg_type::STATUS => "STATUS",
+            msg_type::CART_MOVE => "CART_MOVE",
+            msg_type::CART_MOVE_REPLY => "CART_MOVE_REPLY",
+            msg_type::CART_STATE => "CART_STATE",
+            msg_type::HEARTBEAT => "HEARTBEAT",
+            msg_type::RESET => "RESET",
+            msg_type::MOTION_DONE => "MOTION_DONE",
+            other => return write!(f, "msg_type {other}"),
+        };
+        f.write_str(name)
+    }
+}
+
 /// JOINT_TRAJ_PT sequence value STOP_TRAJECTORY (REP-I0006).
 pub const SEQ_STOP_TRAJECTORY: i32 = -4;
 
@@ -240,6 +263,22 @@ impl TriState {
     pub fn is_false(self) -> bool {
         self == Self::False
     }
+    /// `yes`, `no` or `unknown`.
+    pub fn yes_no(self) -> &'static str {
+        match self {
+            Self::True => "yes",
+            Self::False => "no",
+            Self::Unknown => "unknown",
+        }
+    }
+    /// `on`, `off` or `unknown`.
+    pub fn on_off(self) -> &'static str {
+        match self {
+            Self::True => "on",
+            Self::False => "off",
+            Self::Unknown => "unknown",
+        }
+    }
 }
 
 /// REP-I0006 robot mode.
@@ -269,6 +308,17 @@ impl RobotMode {
             2 => Some(Self::Auto),
             _ => None,
         }
+    }
+}
+
+impl fmt::Display for RobotMode {
+    /// `auto`, `manual (T1/T2)` or `unknown`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Auto => "auto",
+            Self::Manual => "manual (T1/T2)",
+            Self::Unknown => "unknown",
+        })
     }
 }
 
@@ -341,6 +391,56 @@ impl RobotStatus {
             && self.in_error.is_false()
             && self.e_stopped.is_false()
             && self.drives_powered.is_true()
+    }
+
+    /// Why this STATUS does not allow motion, in words (empty when it does).
+    pub fn not_ready_because(&self) -> String {
+        let mut why = Vec::new();
+        if !self.drives_powered.is_true() {
+            why.push("drives not powered");
+        }
+        if !self.e_stopped.is_false() {
+            why.push("e-stop pressed or unknown");
+        }
+        if !self.in_error.is_false() {
+            why.push("controller in alarm");
+        }
+        if !self.motion_possible.is_true() {
+            why.push("motion not possible (held, or the program not running)");
+        }
+        why.join(", ")
+    }
+}
+
+impl fmt::Display for RobotStatus {
+    /// The STATUS in one line.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "drives {}, e-stop {}, mode {}, error code {}, in alarm {}, in motion {}, motion possible {}",
+            self.drives_powered.on_off(),
+            if self.e_stopped.is_true() {
+                "PRESSED"
+            } else {
+                self.e_stopped.on_off()
+            },
+            self.mode,
+            self.error_code,
+            self.in_error.yes_no(),
+            self.in_motion.yes_no(),
+            self.motion_possible.yes_no()
+        )
+    }
+}
+
+impl fmt::Display for Pose {
+    /// Position in mm and W, P, R in degrees, to 3 decimals.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "x {:.3} y {:.3} z {:.3} mm, w {:.3} p {:.3} r {:.3} deg",
+            self.x_mm, self.y_mm, self.z_mm, self.w_deg, self.p_deg, self.r_deg
+        )
     }
 }
 
@@ -487,6 +587,18 @@ impl fmt::Display for RejectReason {
 }
 
 impl RejectReason {
+    /// True for the reasons that are the robot's envelope (box, floor, step, speed, soft limit).
+    pub fn is_envelope(self) -> bool {
+        matches!(
+            self,
+            Self::OutsideBox
+                | Self::BelowFloor
+                | Self::StepTooLong
+                | Self::SpeedOutOfRange
+                | Self::SoftLimit
+        )
+    }
+
     /// Wire value.
     pub fn code(self) -> i32 {
         match self {
@@ -658,6 +770,45 @@ pub struct Frame {
     pub reply_code: ReplyCode,
     /// The body.
     pub body: Body,
+}
+
+impl fmt::Display for Frame {
+    /// The frame in one line: `CART_MOVE request: seq 3 to x … at 5.000 mm/s, UFRAME 8 / UTOOL 8`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let kind = match self.comm_type {
+            CommType::Topic => "topic",
+            CommType::Request => "request",
+            CommType::Reply => "reply",
+        };
+        write!(f, "{} {kind}", MsgTypeName(self.body.msg_type()))?;
+        match &self.body {
+            Body::CartMove(m) => write!(
+                f,
+                ": seq {} to {} at {:.3} mm/s, UFRAME {} / UTOOL {}",
+                m.seq, m.target, m.speed_mm_s, m.uframe, m.utool
+            ),
+            Body::CartMoveReply(r) => {
+                write!(f, ": seq {}: {} (alarm {})", r.seq, r.reason, r.alarm_code)
+            }
+            Body::CartState(s) => write!(
+                f,
+                ": seq {} at {}, in motion {}, done seq {}",
+                s.seq,
+                s.pose,
+                if s.in_motion { "yes" } else { "no" },
+                s.done_seq
+            ),
+            Body::Heartbeat(h) => write!(f, ": seq {} at {} ms", h.seq, h.time_ms),
+            Body::Reset(r) => write!(f, ": seq {} (alarm {})", r.seq, r.alarm_code),
+            Body::Status(s) => write!(f, ": {s}"),
+            Body::JointTrajPt(j) => write!(f, ": seq {}", j.seq),
+            Body::JointPosition(j) => write!(f, ": seq {}", j.seq),
+            Body::MotionDone(d) => {
+                write!(f, ": seq {} at {} (alarm {})", d.seq, d.pose, d.alarm_code)
+            }
+            Body::Ping(_) => Ok(()),
+        }
+    }
 }
 
 impl Frame {

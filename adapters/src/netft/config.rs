@@ -27,6 +27,17 @@ pub enum ConfigSource {
     TcpCalInfo,
 }
 
+impl std::fmt::Display for ConfigSource {
+    /// Where the configuration came from, in words.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Http => "HTTP (netftapi2.xml)",
+            Self::TcpCalInfo => "TCP READCALINFO (rate assumed)",
+            Self::Override => "the caller's override",
+        })
+    }
+}
+
 /// The active configuration of the box.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DeviceConfig {

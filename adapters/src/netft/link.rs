@@ -226,6 +226,78 @@ pub enum FaultKind {
     Stale,
 }
 
+impl std::fmt::Display for Fault {
+    /// The fault in words (`transducer saturated from rdt_sequence 141 (status 0x…)`).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Saturation {
+                status,
+                rdt_sequence,
+            } => write!(
+                f,
+                "transducer saturated from rdt_sequence {rdt_sequence} (status {status})"
+            ),
+            Self::DeviceError { status } => write!(f, "device error bits (status {status})"),
+            Self::MonitorLatched { status } => {
+                write!(f, "a monitor condition latched (status {status})")
+            }
+            Self::Stale { silent_for } => write!(
+                f,
+                "no valid record for {:.1} ms",
+                silent_for.as_secs_f64() * 1000.0
+            ),
+            Self::Disconnected { attempts } => {
+                write!(f, "no data after {attempts} start requests")
+            }
+            Self::Reboot { from_ft, to_ft } => {
+                write!(f, "the box rebooted (ft_sequence {from_ft} to {to_ft})")
+            }
+            Self::FtStall { ft_sequence } => write!(f, "ft_sequence stalled at {ft_sequence}"),
+            Self::UnexpectedRestart { rdt_sequence } => write!(
+                f,
+                "the stream restarted at rdt_sequence {rdt_sequence} without a start request"
+            ),
+            Self::Malformed { len_bytes } => {
+                write!(f, "a datagram of {len_bytes} bytes does not decode")
+            }
+        }
+    }
+}
+
+impl std::error::Error for Fault {}
+
+impl std::fmt::Display for FaultKind {
+    /// `saturation`, `device error`, `latched monitor condition` or `staleness`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Saturation => "saturation",
+            Self::DeviceError => "device error",
+            Self::MonitorLatched => "latched monitor condition",
+            Self::Stale => "staleness",
+        })
+    }
+}
+
+impl std::fmt::Display for Event {
+    /// The event in words (a sample by its rdt_sequence; the tare's bias in N to 4 decimals and
+    /// N·m to 6).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Sample(s) => write!(f, "sample rdt_sequence {}", s.rdt_sequence),
+            Self::Streaming => f.write_str("streaming"),
+            Self::Fault(fault) => write!(f, "{fault}"),
+            Self::Cleared(kind) => write!(f, "{kind} cleared"),
+            Self::TareDone { bias: w, samples } => write!(
+                f,
+                "host tare over {samples} samples: Fx {:.4} Fy {:.4} Fz {:.4} N, \
+                 Tx {:.6} Ty {:.6} Tz {:.6} N·m",
+                w[0], w[1], w[2], w[3], w[4], w[5]
+            ),
+            Self::TareFailed => f.write_str("host tare failed: no sample in the window"),
+        }
+    }
+}
+
 /// Counters, one per class. They never decrease except `lost`, which gives back a record that
 /// arrives late inside the reorder window.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]

@@ -248,4 +248,3 @@ fn facts_of(result: &crate::rt::runner::TrialResult, moves: &Moves, name: &str) 
         recording: format!("trials/{name}.mcap"),
     }
 }
-
