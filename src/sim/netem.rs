@@ -344,7 +344,19 @@ impl Netem {
         }
     }
 
-    /// The next packet due at or before `now`, if any.
+    /// The sender closes a stream link at `now`. The end of the stream travels like the bytes: it
+    /// arrives, as an empty payload, after everything sent before it (a FIN follows the data), one
+    /// fixed delay after `now` and never before the last byte. Nothing is drawn from the
+    /// generator, so a close moves no other delivery.
+    pub fn close(&mut self, now: Duration) {
+        debug_assert_eq!(self.kind, LinkKind::Stream, "only a stream closes");
+        self.stats.sent += 1;
+        let at = (now + self.fixed_delay).max(self.last_stream_at);
+        self.last_stream_at = self.enqueue(at, Vec::new());
+    }
+
+    /// The next packet due at or before `now`, if any (on a stream link, an empty payload is the
+    /// end of the stream: [`Netem::close`]).
     #[inline]
     pub fn poll_deliver(&mut self, now: Duration) -> Option<Vec<u8>> {
         let pending = match self.fifo_first()? {
@@ -482,6 +494,29 @@ mod tests {
         assert!(link.stats().split > 100);
         assert!(link.stats().stalled > 0);
         assert_eq!(link.stats().lost, 0);
+    }
+
+    #[test]
+    fn a_close_arrives_after_every_byte_sent_before_it() {
+        let config = NetemConfig {
+            delay_ms: 2.0,
+            jitter_ms: 5.0,
+            split_probability: 0.5,
+            ..NetemConfig::default()
+        };
+        let mut link = Netem::new(LinkKind::Stream, config, 5).unwrap();
+        for i in 0..50u32 {
+            link.send(ms(u64::from(i)), i.to_be_bytes().to_vec());
+        }
+        // Closed 1 ms after the last write, while its jittered bytes are still in flight.
+        link.close(ms(50));
+        let got = drain(&mut link, Duration::from_secs(10));
+        let (end_at, end) = got.last().cloned().expect("deliveries");
+        assert!(end.is_empty(), "the end of the stream comes last: {got:?}");
+        assert_eq!(got.iter().filter(|(_, p)| p.is_empty()).count(), 1);
+        let last_byte_at = got[got.len() - 2].0;
+        assert!(end_at >= last_byte_at, "{end_at:?} before {last_byte_at:?}");
+        assert!(end_at >= ms(52), "one fixed delay after the close at least: {end_at:?}");
     }
 
     #[test]

@@ -17,6 +17,7 @@
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 use std::time::Duration;
 
+use adapters::fanuc::Envelope;
 use adapters::fanuc::link::{Link as FanucLink, LinkConfig as FanucLinkConfig, Port};
 use adapters::netft::link::{Link as NetftLink, LinkConfig as NetftLinkConfig};
 use controller::Mode;
@@ -160,7 +161,7 @@ impl Default for WorldConfig {
             surface_offset_mm: 0.0,
             session: SessionConfig::default(),
             robot: RobotConfig::default(),
-            fanuc_link: FanucLinkConfig::default(),
+            fanuc_link: FanucLinkConfig::new(Envelope::default()),
             sensor_rate_hz: 1000,
             sensor_records_per_datagram: 1,
             sensor_noise_n: 1.0 / 320.0,
@@ -336,7 +337,8 @@ impl TraceSink for Hashing<'_> {
                     w[3],
                     w[4],
                     w[5],
-                    normal_force_n.to_bits(),
+                    // A sample the tare took has no normal force: NaN's bits stand for it.
+                    normal_force_n.unwrap_or(f64::NAN).to_bits(),
                 ]);
                 self.inner.record(t, item);
                 return;
@@ -785,11 +787,16 @@ impl World {
             while let Some(bytes) = self.robot_up.poll_deliver(now) {
                 self.robot.handle_bytes(now, Port::Motion, &bytes);
             }
-            self.drain_robot(sink);
+            self.drain_robot();
             // Robot → PC bytes arrive.
             for (i, port) in [Port::Motion, Port::State].into_iter().enumerate() {
                 while let Some(bytes) = self.robot_down[i].poll_deliver(now) {
-                    self.host.handle_robot_bytes(now, port, &bytes, sink);
+                    if bytes.is_empty() {
+                        // The robot closed this port: the end of the stream, behind its bytes.
+                        self.host.handle_robot_closed(now, port, sink);
+                    } else {
+                        self.host.handle_robot_bytes(now, port, &bytes, sink);
+                    }
                 }
             }
         }
@@ -847,7 +854,7 @@ impl World {
         }
     }
 
-    fn drain_robot(&mut self, sink: &mut Hashing<'_>) {
+    fn drain_robot(&mut self) {
         let now = self.now;
         while let Some(out) = self.robot.poll_transmit() {
             match out {
@@ -855,7 +862,10 @@ impl World {
                     let i = usize::from(port == Port::State);
                     self.robot_down[i].send(now, bytes);
                 }
-                RobotOutput::Close { port } => self.host.handle_robot_closed(now, port, sink),
+                RobotOutput::Close { port } => {
+                    let i = usize::from(port == Port::State);
+                    self.robot_down[i].close(now);
+                }
             }
         }
     }
