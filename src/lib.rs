@@ -9,18 +9,17 @@
 //!   frames and the cell geometry. It never reads a clock, never blocks, never opens a socket.
 //! - [`sim`] — **pure**: the seeded virtual-time world (the host plus the device models and a
 //!   network emulator), the fault campaign. Every random choice comes from one printed seed.
-//! - [`rt`] — **IO**: the real-time tokio runner (the host plus sockets, a serial line and the
-//!   clock), the one-device bench drivers of `palpate netft` and `palpate robot` (the runner's
-//!   transports and the pure links, without a host), MCAP recording, replay (the host plus recorded
-//!   inputs), the in-process emulators and the cell configuration.
+//! - [`rt`] — **IO**: the real-time tokio runner (the host plus both device drivers of `adapters`
+//!   and the clock), what the bench tools read beyond the drivers, MCAP recording, replay (the host
+//!   plus recorded inputs), the in-process emulators and the cell configuration.
 //! - [`analysis`] — the paper's experiment protocol and its sweep over a grid of settings,
 //!   statistics, figures and AR fitting.
 //! - [`cli`] — the `palpate` command line.
 //!
 //! Nothing outside [`host`] drives the session or the bridge, and no trial runs anywhere else: the
 //! world, the runner and the replay differ only in where the host's inputs come from and where its
-//! outputs go. The bench drivers ([`rt::bench`]) drive one pure link each, with no session, for the
-//! bench tools that look at one device.
+//! outputs go. The bench tools that look at one device (`palpate netft`, `palpate robot`) drive the
+//! same device drivers as the runner, around one pure link each, with no session.
 
 pub mod analysis;
 #[cfg(feature = "cli")]
