@@ -127,7 +127,7 @@ fn the_safe_envelope_is_the_documented_box_above_the_start() {
 async fn connect_receives_fresh_status_state_and_heartbeats() {
     bounded("connect", async {
         let robot = FanucUnderTest::open(RobotConfig::default()).await;
-        let mut c = robot.client(LinkConfig::default()).await;
+        let mut c = robot.client(LinkConfig::new(Envelope::default())).await;
         let first = wait_snapshot(&mut c, "STATUS and CART_STATE", |s| {
             s.status.is_some() && s.state.is_some()
         })
@@ -169,7 +169,7 @@ async fn reconnect_after_the_pc_disconnects() {
     bounded("reconnect", async {
         let robot = FanucUnderTest::open(RobotConfig::default()).await;
         for round in 0..3 {
-            let mut c = robot.client(LinkConfig::default()).await;
+            let mut c = robot.client(LinkConfig::new(Envelope::default())).await;
             let s0 = wait_state(&mut c, |_| true).await;
             let s1 = wait_state(&mut c, |st| st.seq.wrapping_sub(s0.seq) >= 5).await;
             assert!(s1.pose.is_finite(), "round {round}: {s1:?}");
@@ -199,7 +199,7 @@ async fn a_dead_robot_latches_the_client_within_the_peer_bound() {
             );
             return;
         }
-        let mut c = robot.client(LinkConfig::default()).await;
+        let mut c = robot.client(LinkConfig::new(Envelope::default())).await;
         arm(&mut c).await;
         let killed = Instant::now();
         robot.close().await;
@@ -361,12 +361,7 @@ async fn the_adapter_refuses_moves_outside_its_envelope_without_sending() {
             ),
         ];
         for (name, envelope, target, speed) in cases {
-            let mut c = robot
-                .client(LinkConfig {
-                    envelope,
-                    ..LinkConfig::default()
-                })
-                .await;
+            let mut c = robot.client(LinkConfig::new(envelope)).await;
             arm(&mut c).await;
             let before = wait_state(&mut c, |_| true).await;
             let refused = c

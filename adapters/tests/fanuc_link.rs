@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use palpate_adapters::fanuc::envelope::EnvelopeError;
+use palpate_adapters::fanuc::envelope::{Envelope, EnvelopeError};
 use palpate_adapters::fanuc::link::{Event, Fault, Link, LinkConfig, MoveError, Port};
 use palpate_adapters::fanuc::wire::{
     Body, CartMoveReply, CartState, CommType, Decoder, Frame, Heartbeat, JointPosition,
@@ -70,7 +70,7 @@ fn feed_state(link: &mut Link, now: Duration, status: RobotStatus, pose: Pose, d
 
 /// An armed link at t = 10 ms with a fresh good STATUS and a pose.
 fn armed() -> Link {
-    let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+    let mut link = Link::new(LinkConfig::new(Envelope::default()), Duration::ZERO);
     link.arm(ms(1)).expect("arm");
     let frames = sent(&mut link);
     let reset_seq = frames
@@ -105,7 +105,7 @@ fn target(dz_mm: f32) -> Pose {
 
 #[test]
 fn starts_disarmed_and_heartbeats_every_period() {
-    let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+    let mut link = Link::new(LinkConfig::new(Envelope::default()), Duration::ZERO);
     assert!(!link.is_armed());
     assert!(matches!(
         link.send_move(ms(0), target(-1.0), 5.0, Termination::Fine),
@@ -147,7 +147,7 @@ fn starts_disarmed_and_heartbeats_every_period() {
 
 #[test]
 fn move_gates_status_pose_and_sequence() {
-    let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+    let mut link = Link::new(LinkConfig::new(Envelope::default()), Duration::ZERO);
     link.arm(ms(1)).expect("arm");
     let _ = sent(&mut link);
     feed(
@@ -215,7 +215,7 @@ fn move_gates_status_pose_and_sequence() {
 /// is written, and the link latches, so that nothing moves until a deliberate re-arm.
 #[test]
 fn moves_outside_the_envelope_are_refused_latched_and_never_sent() {
-    let floor = LinkConfig::default().envelope.z_floor_mm;
+    let floor = Envelope::default().z_floor_mm;
     let mut below_floor = home();
     below_floor.z_mm = floor as f32 - 0.1;
     let mut outside_x = home();
@@ -266,7 +266,7 @@ fn moves_outside_the_envelope_are_refused_latched_and_never_sent() {
     }
     // The limits themselves are allowed: a step of exactly `step_max_mm` at exactly the top speed.
     let mut link = armed();
-    let max = LinkConfig::default().envelope;
+    let max = Envelope::default();
     link.send_move(
         ms(20),
         target(-(max.step_max_mm as f32)),
@@ -1057,7 +1057,7 @@ fn an_implausible_done_seq_is_not_adopted_for_numbering() {
 /// queue keeps the newest 256 frames.
 #[test]
 fn an_undrained_transmit_queue_keeps_the_newest_frames() {
-    let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+    let mut link = Link::new(LinkConfig::new(Envelope::default()), Duration::ZERO);
     for k in 0..300u64 {
         link.handle_timeout(ms(100 * k));
     }
@@ -1097,7 +1097,7 @@ fn a_read_is_handled_whole_however_the_frames_fall_in_it() {
 #[test]
 fn a_move_needs_a_status_from_after_arming_and_no_older_than_the_bound() {
     let armed_at = |status_at: Duration| {
-        let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+        let mut link = Link::new(LinkConfig::new(Envelope::default()), Duration::ZERO);
         feed_state(&mut link, ms(1), good_status(), home(), -1);
         link.arm(ms(2)).expect("arm");
         feed_state(&mut link, status_at, good_status(), home(), -1);
@@ -1136,7 +1136,7 @@ fn a_move_needs_a_status_from_after_arming_and_no_older_than_the_bound() {
             .is_ok()
     );
     // Exactly the bound old is still fresh; a millisecond more is not.
-    let fresh_ms = LinkConfig::default().status_fresh_ms;
+    let fresh_ms = LinkConfig::new(Envelope::default()).status_fresh_ms;
     let mut link = armed_at(ms(10));
     assert!(
         link.send_move(ms(10 + fresh_ms), target(-1.0), 5.0, Termination::Fine)
@@ -1210,7 +1210,7 @@ fn ping_and_the_heartbeat_clock() {
     );
     assert_eq!(events(&mut link), vec![Event::Pong]);
     for (now, time_ms) in [(ms(1234), 1234), (ms((1 << 32) + 5), 5)] {
-        let mut link = Link::new(LinkConfig::default(), Duration::ZERO);
+        let mut link = Link::new(LinkConfig::new(Envelope::default()), Duration::ZERO);
         link.handle_timeout(now);
         let clocks: Vec<u32> = sent(&mut link)
             .iter()
@@ -1375,7 +1375,7 @@ fn a_repeated_acceptance_latches_as_unexpected() {
 fn the_link_reports_the_latest_status_and_state_and_the_next_seq() {
     let config = LinkConfig {
         reply_timeout_ms: 250,
-        ..LinkConfig::default()
+        ..LinkConfig::new(Envelope::default())
     };
     let link = Link::new(config, Duration::ZERO);
     assert_eq!(link.config(), &config);
@@ -1481,7 +1481,7 @@ proptest! {
     /// envelope box and speed, and move seqs are strictly +1.
     #[test]
     fn no_move_while_latched_and_seq_strictly_increasing(ops in prop::collection::vec(arb_op(), 1..60)) {
-        let config = LinkConfig::default();
+        let config = LinkConfig::new(Envelope::default());
         let mut link = Link::new(config, Duration::ZERO);
         let mut now = Duration::ZERO;
         let mut last_seq: Option<i32> = None;

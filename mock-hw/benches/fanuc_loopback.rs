@@ -36,7 +36,7 @@ fn fast_link() -> LinkConfig {
             speed_max_mm_s: 1.0e4,
             ..Envelope::default()
         },
-        ..LinkConfig::default()
+        ..LinkConfig::new(Envelope::default())
     }
 }
 

@@ -4,6 +4,7 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
+use adapters::fanuc::envelope::Envelope;
 use adapters::fanuc::link::{Event, Fault, LinkConfig};
 use adapters::fanuc::transport::FanucClient;
 use adapters::fanuc::wire::{
@@ -25,9 +26,13 @@ async fn tcp_pair(knobs: FaultKnobs) -> (RobotServer, FanucClient) {
     let (server, addrs) = spawn_tcp(RobotConfig::default(), knobs, any_port(), any_port())
         .await
         .expect("bind");
-    let client = FanucClient::connect_tcp(LinkConfig::default(), addrs.motion, addrs.state)
-        .await
-        .expect("connect");
+    let client = FanucClient::connect_tcp(
+        LinkConfig::new(Envelope::default()),
+        addrs.motion,
+        addrs.state,
+    )
+    .await
+    .expect("connect");
     (server, client)
 }
 
@@ -147,7 +152,7 @@ async fn tcp_sequence_of_moves() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pty_serial_sequence_of_moves() {
     let (server, line) = spawn_pty(RobotConfig::default(), FaultKnobs::default()).expect("pty");
-    let mut client = FanucClient::from_serial(LinkConfig::default(), line);
+    let mut client = FanucClient::from_serial(LinkConfig::new(Envelope::default()), line);
     run_sequence(&server, &mut client).await;
     assert_eq!(server.snapshot().moves_completed, 6);
     client.shutdown().await;

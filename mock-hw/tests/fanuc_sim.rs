@@ -22,12 +22,13 @@ fn sim(robot_config: RobotConfig, knobs: FaultKnobs, link_config: LinkConfig) ->
     Pair::new(robot_config, knobs, link_config, ONE_WAY)
 }
 
+/// The link with the robot's default envelope.
+fn link() -> LinkConfig {
+    LinkConfig::new(Envelope::default())
+}
+
 fn healthy() -> Pair {
-    sim(
-        RobotConfig::default(),
-        FaultKnobs::default(),
-        LinkConfig::default(),
-    )
+    sim(RobotConfig::default(), FaultKnobs::default(), link())
 }
 
 /// Test helpers on top of the library pair.
@@ -130,7 +131,7 @@ fn sequence_of_moves_converges_within_repeatability() {
 #[test]
 fn timing_follows_the_trapezoid_latency_and_itp() {
     let config = RobotConfig::default();
-    let mut sim = sim(config, FaultKnobs::default(), LinkConfig::default());
+    let mut sim = sim(config, FaultKnobs::default(), link());
     sim.arm();
     sim.run_for(Duration::from_millis(30));
     let target = offset(-2.0, 0.0);
@@ -549,7 +550,7 @@ fn knob_reply_before_execution_gives_late_rejection() {
             reply_before_execution: quirk,
             ..FaultKnobs::default()
         };
-        let mut sim = sim(cfg, knobs, LinkConfig::default());
+        let mut sim = sim(cfg, knobs, link());
         sim.arm();
         sim.run_for(Duration::from_millis(30));
         let seq = sim
@@ -590,7 +591,7 @@ fn knob_split_segments_is_transparent() {
         segment_max_bytes: Some(3),
         ..FaultKnobs::default()
     };
-    let mut sim = sim(RobotConfig::default(), knobs, LinkConfig::default());
+    let mut sim = sim(RobotConfig::default(), knobs, link());
     sim.arm();
     let mut target = home();
     for _ in 0..3 {
@@ -608,7 +609,7 @@ fn knob_state_stop_gives_stale_then_peer_silent() {
         state_stop_at_ms: Some(300),
         ..FaultKnobs::default()
     };
-    let mut sim = sim(RobotConfig::default(), knobs, LinkConfig::default());
+    let mut sim = sim(RobotConfig::default(), knobs, link());
     sim.arm();
     sim.run_until(Duration::from_millis(450));
     assert!(
@@ -641,7 +642,7 @@ fn knob_alarm_mid_move_aborts_and_latches() {
         }),
         ..FaultKnobs::default()
     };
-    let mut sim = sim(RobotConfig::default(), knobs, LinkConfig::default());
+    let mut sim = sim(RobotConfig::default(), knobs, link());
     sim.arm();
     let first = sim.send(offset(-2.0, 0.0), 10.0).expect("move 0");
     sim.run_until_done(first, Duration::from_secs(2));
@@ -671,7 +672,7 @@ fn knob_drop_connection_gives_disconnected() {
         drop_connection_at_ms: Some(400),
         ..FaultKnobs::default()
     };
-    let mut sim = sim(RobotConfig::default(), knobs, LinkConfig::default());
+    let mut sim = sim(RobotConfig::default(), knobs, link());
     sim.arm();
     sim.run_until(Duration::from_millis(500));
     assert!(matches!(sim.latched_fault(), Fault::Disconnected { .. }));
@@ -761,7 +762,7 @@ fn model_is_deterministic_for_a_seed() {
             seed,
             ..RobotConfig::default()
         };
-        let mut sim = sim(cfg, FaultKnobs::default(), LinkConfig::default());
+        let mut sim = sim(cfg, FaultKnobs::default(), link());
         sim.arm();
         let seq = sim.send(offset(-2.0, 0.0), 10.0).expect("move");
         sim.run_until_done(seq, Duration::from_secs(2));

@@ -3,6 +3,7 @@
 
 use std::time::Duration;
 
+use adapters::fanuc::Envelope;
 use adapters::fanuc::link::{Fault as FanucFault, LinkConfig as FanucLinkConfig};
 use adapters::netft::link::{Fault as NetftFault, LinkConfig as NetftLinkConfig};
 use adapters::netft::wire::{RdtCommand, RdtRecord, RdtRequest, encode_datagram};
@@ -167,7 +168,7 @@ fn bench_host(options: HostOptions) -> Host {
     let now = Duration::ZERO;
     Host::new(
         now,
-        FanucLink::new(FanucLinkConfig::default(), now),
+        FanucLink::new(FanucLinkConfig::new(Envelope::default()), now),
         NetftLink::new(NetftLinkConfig::default(), now),
         options,
     )
@@ -462,13 +463,7 @@ impl RobotBench {
         robot.connect(now, Port::State);
         let host = Host::new(
             now,
-            FanucLink::new(
-                FanucLinkConfig {
-                    envelope: geometry.envelope(),
-                    ..FanucLinkConfig::default()
-                },
-                now,
-            ),
+            FanucLink::new(FanucLinkConfig::new(geometry.envelope()), now),
             NetftLink::new(NetftLinkConfig::default(), now),
             HostOptions::default(),
         );

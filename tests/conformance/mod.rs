@@ -469,7 +469,7 @@ impl FanucUnderTest {
 
     /// The current pose, read by a short-lived client that moves nothing.
     pub(crate) async fn current_pose(&self) -> Pose {
-        let mut c = self.client(LinkConfig::default()).await;
+        let mut c = self.client(LinkConfig::new(Envelope::default())).await;
         let state = wait_state(&mut c, |_| true).await;
         c.shutdown().await;
         assert!(state.pose.is_finite(), "robot pose {:?}", state.pose);
@@ -486,10 +486,7 @@ impl FanucUnderTest {
 
 /// A link config whose envelope is [`safe_envelope`] around `start`.
 pub(crate) fn safe_link(start: &Pose) -> LinkConfig {
-    LinkConfig {
-        envelope: safe_envelope(start),
-        ..LinkConfig::default()
-    }
+    LinkConfig::new(safe_envelope(start))
 }
 
 /// Waits (bounded) for a snapshot satisfying `pred`.

@@ -98,8 +98,14 @@ pub struct LinkConfig {
     pub utool: i32,
 }
 
-impl Default for LinkConfig {
-    fn default() -> Self {
+impl LinkConfig {
+    /// A link that checks every move against `envelope` (the cell's own; there is no default),
+    /// with the standard timings and frames: a 100 ms PC heartbeat, the peer dead after 500 ms of
+    /// silence, a move sent only on a STATUS younger than 100 ms (60 ms of grace after arming),
+    /// replies within 300 ms, a move lost 1 s after twice its nominal duration, at most 2 moves in
+    /// flight, UFRAME 8 and UTOOL 8 (as `docs/real-cell.md` teaches them).
+    #[must_use]
+    pub const fn new(envelope: Envelope) -> Self {
         Self {
             heartbeat_period_ms: 100,
             peer_timeout_ms: 500,
@@ -108,7 +114,7 @@ impl Default for LinkConfig {
             reply_timeout_ms: 300,
             motion_timeout_margin_ms: 1000,
             moves_in_flight_max: 2,
-            envelope: Envelope::default(),
+            envelope,
             uframe: 8,
             utool: 8,
         }
