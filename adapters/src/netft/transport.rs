@@ -26,7 +26,7 @@ use super::config::{ConfigError, DeviceConfig, parse_netftapi2};
 use super::driver::{NetftDriver, Wake};
 use super::http::Request;
 use super::link::{Event, Link, LinkConfig, LinkCounters, LinkState, Sample};
-use super::wire::{self, CalInfo, RdtCommand, Status, TcpCommand};
+use super::wire::{self, CalInfo, Status, TcpCommand};
 
 /// Most datagrams one drain reads before the loop looks at anything else (the runner's and the
 /// stream's default): 256 datagrams of 40 records stay inside the link's default event queue.
@@ -304,7 +304,7 @@ pub struct SocketCounters {
 /// [`NetFtStream`]: set up by [`rdt_socket`], woken by [`RdtSocket::readable`], then drained of every
 /// queued datagram (up to a bound, so that nothing else starves) before anything else runs.
 #[derive(Debug)]
-pub struct RdtSocket {
+pub(crate) struct RdtSocket {
     sock: UdpSocket,
     buf: Vec<u8>,
     granted_rcvbuf_bytes: usize,
@@ -318,7 +318,7 @@ impl RdtSocket {
     ///
     /// # Errors
     /// A socket setup step failed ([`TransportError::Socket`] names it).
-    pub fn open(
+    pub(crate) fn open(
         box_addr: SocketAddr,
         rcvbuf_bytes: usize,
         drain_batch_max: usize,
@@ -335,7 +335,7 @@ impl RdtSocket {
 
     /// The granted `SO_RCVBUF`, bytes.
     #[must_use]
-    pub const fn granted_rcvbuf_bytes(&self) -> usize {
+    pub(crate) const fn granted_rcvbuf_bytes(&self) -> usize {
         self.granted_rcvbuf_bytes
     }
 
@@ -343,13 +343,13 @@ impl RdtSocket {
     ///
     /// # Errors
     /// The OS could not say.
-    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+    pub(crate) fn local_addr(&self) -> io::Result<SocketAddr> {
         self.sock.local_addr()
     }
 
     /// What the socket counted so far.
     #[must_use]
-    pub const fn counters(&self) -> &SocketCounters {
+    pub(crate) const fn counters(&self) -> &SocketCounters {
         &self.counters
     }
 
@@ -357,13 +357,13 @@ impl RdtSocket {
     ///
     /// # Errors
     /// The socket failed.
-    pub async fn readable(&self) -> io::Result<()> {
+    pub(crate) async fn readable(&self) -> io::Result<()> {
         self.sock.readable().await
     }
 
     /// Reads every datagram queued now (at most the batch bound), handing each to `f`; returns how
     /// many. Port-unreachable reports are counted and skipped; another error ends the drain.
-    pub fn drain(&mut self, mut f: impl FnMut(&[u8])) -> usize {
+    pub(crate) fn drain(&mut self, mut f: impl FnMut(&[u8])) -> usize {
         let mut batch = 0;
         while batch < self.drain_batch_max {
             match self.sock.try_recv(&mut self.buf) {
@@ -389,7 +389,7 @@ impl RdtSocket {
 
     /// Sends one request to the box; a failure is counted (the link's retries and staleness
     /// watchdog handle the consequences).
-    pub async fn send(&mut self, request: &[u8]) {
+    pub(crate) async fn send(&mut self, request: &[u8]) {
         match self.sock.send(request).await {
             Ok(_) => {}
             Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {
@@ -755,28 +755,4 @@ impl Task {
             self.publish(now, false);
         }
     }
-}
-
-/// Sends a single RDT request from a fresh socket (e.g. a stop to a box left streaming).
-pub async fn send_rdt_request(
-    box_addr: SocketAddr,
-    command: RdtCommand,
-    sample_count: u32,
-) -> io::Result<()> {
-    let local: SocketAddr = if box_addr.is_ipv4() {
-        (Ipv4Addr::UNSPECIFIED, 0).into()
-    } else {
-        (Ipv6Addr::UNSPECIFIED, 0).into()
-    };
-    let s = UdpSocket::bind(local).await?;
-    s.send_to(
-        &wire::RdtRequest {
-            command,
-            sample_count,
-        }
-        .encode(),
-        box_addr,
-    )
-    .await?;
-    Ok(())
 }
