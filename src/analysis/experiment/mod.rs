@@ -24,6 +24,7 @@
 
 mod cell;
 mod config;
+mod keytree;
 mod output;
 mod runner;
 mod stats;
@@ -37,9 +38,8 @@ use serde::Serialize;
 use crate::sim::world::{WorldConfig, WorldError};
 
 pub use cell::CellTrialRunner;
-pub use config::{
-    ConfigError, DERIVED, ExperimentConfig, WORLD_SECTIONS, split_assignment, value_from_text,
-};
+pub use config::{ConfigError, DERIVED, ExperimentConfig, WORLD_SECTIONS, split_assignment};
+pub use keytree::value_from_text;
 pub use output::{OutputFiles, write_outputs};
 pub use runner::{TrialRunner, WorldTrialRunner};
 pub use stats::{LocationSummary, MeanSd, PairTest, Quantiles, Tests, mean, sample_variance};
