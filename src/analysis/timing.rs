@@ -58,8 +58,10 @@ impl TraceSink for TimingProbe {
         match item {
             TraceItem::Force { normal_force_n, .. } => {
                 self.samples.push(t);
-                if self.contact_at.is_none() && normal_force_n.is_finite() {
-                    self.free_air.push((t, normal_force_n));
+                if let Some(f) = normal_force_n.filter(|f| f.is_finite())
+                    && self.contact_at.is_none()
+                {
+                    self.free_air.push((t, f));
                 }
             }
             TraceItem::RobotState { .. } => self.states.push(t),

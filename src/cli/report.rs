@@ -34,10 +34,12 @@ impl TraceSink for Collector {
         let t0 = *self.t0.get_or_insert(t);
         let t_s = t.saturating_sub(t0).as_secs_f64();
         match item {
-            TraceItem::Force { normal_force_n, .. }
-                if normal_force_n.is_finite()
-                    && self.force.len() < SERIES_MAX
-                    && self.last_force_t.is_none_or(|last| t_s - last >= 0.02) =>
+            TraceItem::Force {
+                normal_force_n: Some(normal_force_n),
+                ..
+            } if normal_force_n.is_finite()
+                && self.force.len() < SERIES_MAX
+                && self.last_force_t.is_none_or(|last| t_s - last >= 0.02) =>
             {
                 self.last_force_t = Some(t_s);
                 self.force.push((t_s, normal_force_n));

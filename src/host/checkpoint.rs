@@ -64,9 +64,33 @@ impl Checkpoint {
     /// Reads CBOR bytes back.
     ///
     /// # Errors
-    /// The bytes are not a checkpoint's CBOR (the reader's message).
-    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
-        let value: Self = ciborium::from_reader(bytes).map_err(|e| e.to_string())?;
-        Ok(value)
+    /// The bytes are not a checkpoint's CBOR.
+    pub fn decode(bytes: &[u8]) -> Result<Self, CheckpointError> {
+        Ok(ciborium::from_reader(bytes)?)
+    }
+}
+
+/// Why bytes are not a checkpoint.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CheckpointError {
+    /// Not CBOR, or not a checkpoint's shape (the reader's message).
+    #[error("{0}")]
+    Cbor(#[from] ciborium::de::Error<std::io::Error>),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bytes_that_are_no_checkpoint_are_a_typed_error() {
+        let err = Checkpoint::decode(b"\xff not cbor").expect_err("not a checkpoint");
+        let CheckpointError::Cbor(_) = &err;
+        assert!(!err.to_string().is_empty());
+        // CBOR of another shape (a bare integer) is no checkpoint either.
+        let mut other = Vec::new();
+        ciborium::into_writer(&7_u32, &mut other).expect("cbor");
+        assert!(Checkpoint::decode(&other).is_err());
     }
 }

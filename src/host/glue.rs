@@ -505,13 +505,20 @@ impl FanucBridge {
     }
 }
 
-/// Forwards one Net F/T link event to the session. Returns the normal force when the event was an
-/// in-order sample the session took (the event itself is the sample to record), and any note.
+/// An in-order force sample the session took (the event itself is the sample to record).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TakenSample {
+    /// The normal force the controller saw (`None` while the session tares).
+    pub normal_force_n: Option<f64>,
+}
+
+/// Forwards one Net F/T link event to the session. Returns the sample when the event was an
+/// in-order sample the session took, and any note.
 pub fn netft_event(
     now: Duration,
     session: &mut Session,
     event: &NetftEvent,
-) -> (Option<f64>, Option<GlueNote>) {
+) -> (Option<TakenSample>, Option<GlueNote>) {
     match event {
         NetftEvent::Sample(sample) => {
             if sample.order != Order::InOrder {
@@ -523,10 +530,8 @@ pub fn netft_event(
                 force_n: [w[0], w[1], w[2]],
                 torque_nm: [w[3], w[4], w[5]],
             };
-            (
-                Some(session.on_force(now, sample.received_at, wrench)),
-                None,
-            )
+            let normal_force_n = session.on_force(now, sample.received_at, wrench);
+            (Some(TakenSample { normal_force_n }), None)
         }
         NetftEvent::Fault(fault) => match SensorWarning::of(fault) {
             Some(warning) => (None, Some(GlueNote::SensorWarning(warning))),

@@ -51,8 +51,8 @@ use adapters::netft::link::{Event as NetftEvent, Link as NetftLink, Sample};
 use adapters::netft::wire::RDT_REQUEST_LEN;
 use controller::Mode;
 
-pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint};
-use glue::{FanucBridge, GlueNote, netft_event};
+pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint, CheckpointError};
+use glue::{FanucBridge, GlueNote, TakenSample, netft_event};
 use session::{RobotRequest, Session, SessionConfig, SessionError, SessionOutcome, SessionOutput};
 use trace::{RawLink, TraceItem, TraceSink};
 
@@ -583,8 +583,10 @@ impl Trial {
         let session = &mut self.session;
         let log = &mut self.log;
         netft.drain_events(|event| {
-            let (normal_force_n, note) = netft_event(now, session, event);
-            if let (Some(normal_force_n), NetftEvent::Sample(sample)) = (normal_force_n, event) {
+            let (taken, note) = netft_event(now, session, event);
+            if let (Some(TakenSample { normal_force_n }), NetftEvent::Sample(sample)) =
+                (taken, event)
+            {
                 log.samples += 1;
                 sink.record(
                     now,

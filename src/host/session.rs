@@ -71,6 +71,26 @@ impl Default for SessionConfig {
     }
 }
 
+impl SessionConfig {
+    /// Checks everything [`Session::new`] checks for a trial in `mode`: the controller's
+    /// configuration and the mode (the controller is built and dropped), the tare window and the
+    /// safety limits.
+    ///
+    /// # Errors
+    /// The first value out of range.
+    pub fn validate(&self, mode: Mode) -> Result<(), SessionError> {
+        self.controller.validate()?;
+        if !(0.0..=10_000.0).contains(&self.tare_ms) {
+            return Err(SessionError::TareWindow {
+                value: self.tare_ms,
+            });
+        }
+        Controller::new(self.controller.clone(), mode, Timestamp::ZERO)?;
+        self.safety.validate()?;
+        Ok(())
+    }
+}
+
 /// Why a session could not start.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -209,15 +229,11 @@ fn duration(t: Timestamp) -> Duration {
 
 impl Session {
     /// A session at time `now`. The controller starts once the tare window has been filled.
+    ///
+    /// # Errors
+    /// The configuration is refused ([`SessionConfig::validate`]); nothing is built.
     pub fn new(config: SessionConfig, mode: Mode, now: Duration) -> Result<Self, SessionError> {
-        config.controller.validate()?;
-        if !(0.0..=10_000.0).contains(&config.tare_ms) {
-            return Err(SessionError::TareWindow {
-                value: config.tare_ms,
-            });
-        }
-        // Validate the mode by building (and discarding) a controller now: errors surface at once.
-        Controller::new(config.controller.clone(), mode, timestamp(now))?;
+        config.validate(mode)?;
         let monitor = SafetyMonitor::new(config.safety.clone())?;
         let frame = config.mounting.oriented(config.tool_wpr);
         let tare_window = Duration::from_secs_f64(config.tare_ms / 1000.0);
@@ -292,14 +308,25 @@ impl Session {
     }
 
     /// A force sample measured at `sample_time` (sensor frame, not tared), arriving at `now`. Returns
-    /// the compressive normal force after tare and frame transform, for the recording.
-    pub fn on_force(&mut self, now: Duration, sample_time: Duration, measured: Wrench) -> f64 {
+    /// the compressive normal force after tare and frame transform, for the recording; `None` while
+    /// the tare takes the sample (there is no bias to subtract yet).
+    pub fn on_force(
+        &mut self,
+        now: Duration,
+        sample_time: Duration,
+        measured: Wrench,
+    ) -> Option<f64> {
         let result = self.on_force_inner(now, sample_time, measured);
         self.refresh_deadline();
         result
     }
 
-    fn on_force_inner(&mut self, now: Duration, sample_time: Duration, measured: Wrench) -> f64 {
+    fn on_force_inner(
+        &mut self,
+        now: Duration,
+        sample_time: Duration,
+        measured: Wrench,
+    ) -> Option<f64> {
         if let Stage::Taring {
             until,
             sum,
@@ -323,7 +350,7 @@ impl Session {
             if now >= window_end {
                 self.finish_tare(now);
             }
-            return f64::NAN;
+            return None;
         }
         // Only the force enters the normal force (the torque is not needed for it).
         let tared_force_n: [f64; 3] =
@@ -339,7 +366,7 @@ impl Session {
                 fz_n: normal_force_n,
             },
         );
-        normal_force_n
+        Some(normal_force_n)
     }
 
     /// The robot's reported tool pose at `now`.
@@ -1488,6 +1515,22 @@ mod tests {
         assert_eq!((t_s, samples), (0.201, 100));
         assert!((bias.force_n[2] - 0.4).abs() < 1e-12, "{bias:?}");
         assert!(session.controller().is_some(), "the controller runs");
+        // A sample the tare took has no normal force; the next one, tared, has.
+        let w = Wrench {
+            force_n: [0.0, 0.0, 0.4],
+            torque_nm: [0.0; 3],
+        };
+        let mut taring =
+            Session::new(SessionConfig::default(), Mode::Static, Duration::ZERO).unwrap();
+        assert_eq!(taring.on_force(Duration::ZERO, Duration::ZERO, w), None);
+        let after = window_end + Duration::from_millis(1);
+        let normal_n = session
+            .on_force(after, after, w)
+            .expect("tared: a normal force");
+        assert!(
+            normal_n.abs() < 1e-9,
+            "0.4 N minus its own bias: {normal_n}"
+        );
 
         // A sensor that never streams: the session gives up 2 s after the window would have closed,
         // not before, and ends as a sensor fault before anything moved.
@@ -1528,6 +1571,31 @@ mod tests {
             session.on_timeout(now);
         }
         std::iter::from_fn(|| session.poll()).collect()
+    }
+
+    #[test]
+    fn a_config_is_checked_for_its_mode_without_a_session() {
+        let config = SessionConfig::default();
+        assert_eq!(config.validate(Mode::Static), Ok(()));
+        let bad_threshold = Mode::Autonomous {
+            threshold_kpa: -1.0,
+            surface_z_mm: None,
+        };
+        assert!(matches!(
+            config.validate(bad_threshold),
+            Err(SessionError::Controller(_))
+        ));
+        let long_tare = SessionConfig {
+            tare_ms: 20_000.0,
+            ..SessionConfig::default()
+        };
+        assert_eq!(
+            long_tare.validate(Mode::Static),
+            Err(SessionError::TareWindow { value: 20_000.0 })
+        );
+        // `Session::new` refuses exactly what `validate` refuses.
+        assert!(Session::new(long_tare, Mode::Static, Duration::ZERO).is_err());
+        assert!(Session::new(config, bad_threshold, Duration::ZERO).is_err());
     }
 
     #[test]

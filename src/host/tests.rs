@@ -18,7 +18,7 @@ use crate::sim::world::{World, WorldConfig, WorldReport};
 #[derive(Default)]
 struct Recorder {
     /// (rdt_sequence, normal force) of every force sample delivered.
-    forces: Vec<(u32, f64)>,
+    forces: Vec<(u32, Option<f64>)>,
     requests: Vec<RobotRequest>,
     robot_states: usize,
     finished: usize,
@@ -80,7 +80,7 @@ fn a_world_trial_delivers_every_sample_once_in_order_and_ends_with_a_retract() {
     assert_eq!(log.samples, trace.forces.len() as u64);
     assert!(trace.forces.windows(2).all(|w| w[0].0 < w[1].0));
     // The probe pressed the tissue: the forces are the tared normal force, not zeros.
-    let peak_n = trace.forces.iter().map(|f| f.1).fold(0.0, f64::max);
+    let peak_n = trace.forces.iter().filter_map(|f| f.1).fold(0.0, f64::max);
     assert!(peak_n > 0.2, "peak {peak_n} N");
 
     // Moves went out, the last one the retract; the outcome was traced once; the robot's states

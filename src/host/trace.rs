@@ -17,8 +17,9 @@ pub enum TraceItem<'a> {
     Force {
         /// The sample (sensor frame, host tare of the link applied if any).
         sample: &'a Sample,
-        /// Compressive normal force after the session's tare and frame transform (NaN while taring).
-        normal_force_n: f64,
+        /// Compressive normal force after the session's tare and frame transform (`None` while the
+        /// session tares).
+        normal_force_n: Option<f64>,
     },
     /// A robot state forwarded to the session.
     RobotState {
@@ -84,8 +85,8 @@ pub enum TraceLine {
     Force {
         /// RDT sequence.
         rdt_sequence: u32,
-        /// Normal force, newtons.
-        normal_force_n: f64,
+        /// Normal force, newtons (`None` while the session tares).
+        normal_force_n: Option<f64>,
     },
     /// A robot state.
     RobotState {

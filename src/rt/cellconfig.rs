@@ -23,7 +23,7 @@ use adapters::netft::transport::TransportConfig as NetftTransportConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::host::geometry::CellGeometry;
-use crate::host::session::{Session, SessionConfig, SessionError};
+use crate::host::session::{SessionConfig, SessionError};
 
 /// The whole cell.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -631,12 +631,8 @@ impl CellConfig {
         }
         in_range_u64("netft.config_timeout_ms", n.config_timeout_ms, 10, 60_000)?;
         in_range_u64("netft.stale_after_ms", n.stale_after_ms, 5, 10_000)?;
-        // The session validates the controller, the safety limits and the tare window.
-        Session::new(
-            self.session.clone(),
-            controller::Mode::Static,
-            Duration::ZERO,
-        )?;
+        // The session's own checks: the controller, the safety limits and the tare window.
+        self.session.validate(controller::Mode::Static)?;
         let speeds = &self.session.controller.speeds;
         for (name, v) in [
             ("session.controller.speeds.travel_mm_s", speeds.travel_mm_s),

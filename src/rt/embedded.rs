@@ -21,7 +21,7 @@ use mock_hw::netft::{FaultOptions as NetftFaults, ForceSource, NetFtBox, NetFtOp
 use mock_hw::phantom::{
     Load, Material, Phantom, PhantomConfigError, Preset, Transducer, TransducerConfig,
 };
-use mock_hw::robot::{FaultKnobs, RobotConfig, RobotServer};
+use mock_hw::robot::{FaultKnobs, KnobError, RobotConfig, RobotServer};
 use serde::{Deserialize, Serialize};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
@@ -103,14 +103,29 @@ pub struct EmulatorFaults {
     pub netft: Option<NetftFaults>,
 }
 
+/// A fault knob of [`EmulatorFaults`] out of range, by section.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum EmulatorFaultsError {
+    /// A knob of `[robot]`.
+    #[error("[robot] {0}")]
+    Robot(KnobError),
+    /// A knob of `[netft]`.
+    #[error("[netft] {0}")]
+    Netft(KnobError),
+}
+
 impl EmulatorFaults {
-    /// Checks every knob; the error names the section and the knob (`robot.reply_drop_probability`).
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks every knob.
+    ///
+    /// # Errors
+    /// The first knob out of range, with its section (`[robot] `reply_drop_probability` = …`).
+    pub fn validate(&self) -> Result<(), EmulatorFaultsError> {
         if let Some(r) = &self.robot {
-            r.validate().map_err(|e| format!("[robot] {e}"))?;
+            r.validate().map_err(EmulatorFaultsError::Robot)?;
         }
         if let Some(n) = &self.netft {
-            n.validate().map_err(|e| format!("[netft] {e}"))?;
+            n.validate().map_err(EmulatorFaultsError::Netft)?;
         }
         Ok(())
     }
@@ -469,5 +484,27 @@ mod tests {
             EmulatorOptions::for_cell(&cell, Preset::Nodule9, 1, EmulatorAddrs::ephemeral());
         assert_eq!(options.material, Material::Tissue);
         assert_eq!(options.preset, Preset::Nodule9);
+    }
+
+    #[test]
+    fn a_bad_fault_knob_is_named_with_its_section() {
+        assert_eq!(EmulatorFaults::default().validate(), Ok(()));
+        let faults = EmulatorFaults {
+            robot: Some(FaultKnobs {
+                reply_drop_probability: 1.5,
+                ..FaultKnobs::default()
+            }),
+            netft: None,
+        };
+        let err = faults.validate().expect_err("a probability over 1");
+        let EmulatorFaultsError::Robot(knob) = &err else {
+            panic!("the robot's section: {err:?}");
+        };
+        assert_eq!(knob.field, "reply_drop_probability");
+        assert!(
+            err.to_string()
+                .starts_with("[robot] `reply_drop_probability`"),
+            "{err}"
+        );
     }
 }

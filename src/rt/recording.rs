@@ -652,7 +652,8 @@ impl TraceSink for Recorder {
                         tx_nm: w[3],
                         ty_nm: w[4],
                         tz_nm: w[5],
-                        normal_force_n,
+                        // The recording's field is a float: NaN while the session tares.
+                        normal_force_n: normal_force_n.unwrap_or(f64::NAN),
                         rdt_sequence: sample.rdt_sequence,
                         ft_sequence: sample.ft_sequence,
                         status: sample.status.0,

@@ -211,7 +211,7 @@ impl TraceSink for RawCapture {
         };
         if link == RawLink::Checkpoint {
             if self.checkpoint.is_none() {
-                self.checkpoint = Some(Checkpoint::decode(bytes));
+                self.checkpoint = Some(Checkpoint::decode(bytes).map_err(|e| e.to_string()));
             }
             return;
         }
@@ -264,9 +264,9 @@ impl Recorded {
             })?;
             if link == RawLink::Checkpoint {
                 if checkpoint.is_none() {
-                    let cp = Checkpoint::decode(&bytes).map_err(|m| ReplayError::Checkpoint {
+                    let cp = Checkpoint::decode(&bytes).map_err(|e| ReplayError::Checkpoint {
                         path: path.to_owned(),
-                        message: m,
+                        message: e.to_string(),
                     })?;
                     if cp.format != CHECKPOINT_FORMAT {
                         return Err(ReplayError::Format {

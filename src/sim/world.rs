@@ -577,7 +577,7 @@ impl World {
         );
         // The trial starts in `run`, where its checkpoint can be traced; its configuration is
         // checked now.
-        crate::host::session::Session::new(config.session.clone(), mode, now)?;
+        config.session.validate(mode)?;
         let box_next = netft_box.next_deadline();
 
         let f = &config.faults;
