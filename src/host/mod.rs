@@ -12,7 +12,7 @@
 //!
 //! The API follows quinn-proto and str0m. Inputs (`handle_*`, [`Host::interrupt`], [`Host::stop`])
 //! hand bytes and events to the links; [`Host::service`] then carries everything due at `now`
-//! through the glue, in one fixed order, until nothing more happens at `now`:
+//! through the bridge ([`fanuc_bridge`]), in one fixed order, until nothing more happens at `now`:
 //! 1. the links' timers that are due fire;
 //! 2. the bridge forwards the robot's newest state and every Fanuc link event to the session, and
 //!    retries the moves waiting for the link;
@@ -33,10 +33,10 @@
 //! reads a clock, never blocks and draws no random number.
 
 pub mod checkpoint;
+pub mod fanuc_bridge;
 pub mod fixed_precision;
 pub mod frames;
 pub mod geometry;
-pub mod glue;
 pub mod safety;
 pub mod session;
 pub mod trace;
@@ -52,7 +52,7 @@ use adapters::netft::wire::RDT_REQUEST_LEN;
 use controller::Mode;
 
 pub use checkpoint::{CHECKPOINT_FORMAT, Checkpoint, CheckpointError};
-use glue::{FanucBridge, GlueNote, TakenSample, netft_event};
+use fanuc_bridge::{BridgeNote, FanucBridge, TakenSample, netft_event};
 use session::{RobotRequest, Session, SessionConfig, SessionError, SessionOutcome, SessionOutput};
 use trace::{RawLink, TraceItem, TraceSink};
 
@@ -412,7 +412,7 @@ impl Host {
             || self.trial.as_ref().is_some_and(|t| t.bridge.has_queued())
     }
 
-    /// Carries everything due at `now` through the glue (see the module docs for the order). A
+    /// Carries everything due at `now` through the bridge (see the module docs for the order). A
     /// call with nothing fed and no timer due does nothing.
     #[inline]
     pub fn service<S: TraceSink + ?Sized>(&mut self, now: Duration, sink: &mut S) {
@@ -556,7 +556,7 @@ impl Trial {
         }
         while let Some(note) = self.bridge.poll_note() {
             match note {
-                GlueNote::RobotState {
+                BridgeNote::RobotState {
                     position_mm,
                     wpr,
                     in_motion,
@@ -597,7 +597,7 @@ impl Trial {
                 );
             }
             if let Some(note) = note {
-                if let GlueNote::SensorWarning(warning) = &note {
+                if let BridgeNote::SensorWarning(warning) = &note {
                     log.fault(format!("net f/t: {warning}"));
                 }
                 sink.record(now, TraceItem::Note(&note));

@@ -1,4 +1,4 @@
-//! The glue between the controller and the devices, written once.
+//! The session between the controller and the devices, written once.
 //!
 //! A [`Session`] owns one [`Controller`] and the independent [`SafetyMonitor`] that sits between it and
 //! the robot. Drivers — the virtual-time world and the real-time runner — feed it what the device

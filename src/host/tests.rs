@@ -453,7 +453,7 @@ impl RobotBench {
         let mut robot = RobotModel::new(
             RobotConfig {
                 envelope: geometry.envelope(),
-                home: glue::pose_of(geometry.start_mm(), wpr),
+                home: fanuc_bridge::pose_of(geometry.start_mm(), wpr),
                 ..RobotConfig::default()
             },
             FaultKnobs::default(),

@@ -6,8 +6,8 @@ use std::time::Duration;
 use adapters::netft::link::Sample;
 use serde::Serialize;
 
+use crate::host::fanuc_bridge::BridgeNote;
 use crate::host::frames::Wpr;
-use crate::host::glue::GlueNote;
 use crate::host::session::{RobotRequest, SessionEvent, SessionOutcome};
 
 /// One item of a run's trace.
@@ -34,8 +34,8 @@ pub enum TraceItem<'a> {
     Request(&'a RobotRequest),
     /// A session event (tare, controller event, safety violation).
     Event(&'a SessionEvent),
-    /// A glue note (warnings, informational link events).
-    Note(&'a GlueNote),
+    /// A bridge note (warnings, informational link events).
+    Note(&'a BridgeNote),
     /// Raw bytes on a link.
     Raw {
         /// Which link and direction.
@@ -100,7 +100,7 @@ pub enum TraceLine {
     /// A session event.
     Event(SessionEvent),
     /// A note.
-    Note(GlueNote),
+    Note(BridgeNote),
     /// Raw bytes.
     Raw {
         /// Topic of the link.

@@ -1,6 +1,6 @@
-//! The device side of the glue: turning session requests into Fanuc link calls, and Fanuc and Net F/T
-//! link events into session inputs. Written once; the virtual-time world and the real-time runner both
-//! drive the same pure link state machines through it.
+//! The bridge between the session and the device links: turning session requests into Fanuc link
+//! calls, and Fanuc and Net F/T link events into session inputs. Written once; the virtual-time
+//! world and the real-time runner both drive the same pure link state machines through it.
 
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -32,7 +32,7 @@ const NOTES_MAX: usize = 1024;
 /// (`a_note_encodes_by_its_explicit_names` pins them). [`std::fmt::Display`] is its rendering for
 /// people (the links' own words).
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub enum GlueNote {
+pub enum BridgeNote {
     /// A Net F/T condition that does not end the trial.
     #[serde(rename = "sensor_warning")]
     SensorWarning(SensorWarning),
@@ -251,7 +251,7 @@ impl std::fmt::Display for RobotInfo {
     }
 }
 
-impl std::fmt::Display for GlueNote {
+impl std::fmt::Display for BridgeNote {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::SensorWarning(w) => write!(f, "net f/t: {w}"),
@@ -274,13 +274,13 @@ impl std::fmt::Display for GlueNote {
     }
 }
 
-/// The Fanuc half of the glue. See the module docs.
+/// The Fanuc half of the bridge. See the module docs.
 #[derive(Debug, Default)]
 pub struct FanucBridge {
     seq_map: VecDeque<(i32, u32)>,
     queued: VecDeque<RobotRequest>,
     last_state_seq: Option<i32>,
-    notes: VecDeque<GlueNote>,
+    notes: VecDeque<BridgeNote>,
     /// A re-arm (RESET) is in flight after our own stop.
     rearming: bool,
 }
@@ -316,7 +316,7 @@ impl FanucBridge {
 
     /// Notes gathered so far (robot states and informational events). Drain after every
     /// [`FanucBridge::pump`]; at most a bounded number are kept.
-    pub fn poll_note(&mut self) -> Option<GlueNote> {
+    pub fn poll_note(&mut self) -> Option<BridgeNote> {
         self.notes.pop_front()
     }
 
@@ -328,10 +328,10 @@ impl FanucBridge {
 
     fn armed_note(&mut self) {
         self.rearming = false;
-        self.note(GlueNote::RobotInfo(RobotInfo::Armed));
+        self.note(BridgeNote::RobotInfo(RobotInfo::Armed));
     }
 
-    fn note(&mut self, note: GlueNote) {
+    fn note(&mut self, note: BridgeNote) {
         if self.notes.len() < NOTES_MAX {
             self.notes.push_back(note);
         }
@@ -442,7 +442,7 @@ impl FanucBridge {
             self.last_state_seq = Some(state.seq);
             let (position_mm, wpr) = position_of(&state.pose);
             session.on_robot_state(now, position_mm, wpr, state.in_motion);
-            self.note(GlueNote::RobotState {
+            self.note(BridgeNote::RobotState {
                 position_mm,
                 wpr,
                 in_motion: state.in_motion,
@@ -489,9 +489,9 @@ impl FanucBridge {
                     session
                         .on_robot_fault(now, format!("robot refused re-arm (alarm {alarm_code})"));
                 }
-                FanucEvent::Pong => self.note(GlueNote::RobotInfo(RobotInfo::Pong)),
+                FanucEvent::Pong => self.note(BridgeNote::RobotInfo(RobotInfo::Pong)),
                 FanucEvent::EventsDropped { count } => {
-                    self.note(GlueNote::RobotInfo(RobotInfo::EventsDropped { count }))
+                    self.note(BridgeNote::RobotInfo(RobotInfo::EventsDropped { count }))
                 }
                 // An event this build does not know is not the session's.
                 _ => {}
@@ -518,7 +518,7 @@ pub fn netft_event(
     now: Duration,
     session: &mut Session,
     event: &NetftEvent,
-) -> (Option<TakenSample>, Option<GlueNote>) {
+) -> (Option<TakenSample>, Option<BridgeNote>) {
     match event {
         NetftEvent::Sample(sample) => {
             if sample.order != Order::InOrder {
@@ -534,13 +534,13 @@ pub fn netft_event(
             (Some(TakenSample { normal_force_n }), None)
         }
         NetftEvent::Fault(fault) => match SensorWarning::of(fault) {
-            Some(warning) => (None, Some(GlueNote::SensorWarning(warning))),
+            Some(warning) => (None, Some(BridgeNote::SensorWarning(warning))),
             None => {
                 session.on_sensor_fault(now, format!("net f/t: {fault}"));
                 (None, None)
             }
         },
-        other => (None, SensorInfo::of(other).map(GlueNote::SensorInfo)),
+        other => (None, SensorInfo::of(other).map(BridgeNote::SensorInfo)),
     }
 }
 
@@ -629,7 +629,7 @@ mod tests {
             for _ in 0..ms {
                 self.step();
                 while let Some(note) = self.bridge.poll_note() {
-                    if note == GlueNote::RobotInfo(RobotInfo::Armed) {
+                    if note == BridgeNote::RobotInfo(RobotInfo::Armed) {
                         self.armed_notes += 1;
                     }
                 }
@@ -798,17 +798,17 @@ mod tests {
         use serde_json::json;
         // These names are what recordings and the world's trace hash hold: a change here is a
         // change of both.
-        let note = |n: GlueNote| serde_json::to_value(&n).unwrap();
+        let note = |n: BridgeNote| serde_json::to_value(&n).unwrap();
         assert_eq!(
-            note(GlueNote::RobotInfo(RobotInfo::Armed)),
+            note(BridgeNote::RobotInfo(RobotInfo::Armed)),
             json!({"robot_info": "armed"})
         );
         assert_eq!(
-            note(GlueNote::RobotInfo(RobotInfo::Pong)),
+            note(BridgeNote::RobotInfo(RobotInfo::Pong)),
             json!({"robot_info": "pong"})
         );
         assert_eq!(
-            note(GlueNote::RobotInfo(RobotInfo::EventsDropped { count: 3 })),
+            note(BridgeNote::RobotInfo(RobotInfo::EventsDropped { count: 3 })),
             json!({"robot_info": {"events_dropped": {"count": 3}}})
         );
         let warnings = [
@@ -831,7 +831,7 @@ mod tests {
         ];
         for (warning, expected) in warnings {
             assert_eq!(
-                note(GlueNote::SensorWarning(warning)),
+                note(BridgeNote::SensorWarning(warning)),
                 json!({ "sensor_warning": expected })
             );
             assert_eq!(SensorWarning::of(&warning.fault()), Some(warning));
@@ -855,13 +855,13 @@ mod tests {
         ];
         for (info, expected) in infos {
             assert_eq!(
-                note(GlueNote::SensorInfo(info)),
+                note(BridgeNote::SensorInfo(info)),
                 json!({ "sensor_info": expected })
             );
             assert_eq!(SensorInfo::of(&info.event()), Some(info));
         }
         assert_eq!(
-            note(GlueNote::RobotState {
+            note(BridgeNote::RobotState {
                 position_mm: [400.0, 0.0, 41.5],
                 wpr: Wpr {
                     w_deg: 180.0,
@@ -881,21 +881,21 @@ mod tests {
     #[test]
     fn a_note_reads_in_the_links_own_words() {
         assert_eq!(
-            GlueNote::SensorWarning(SensorWarning::FtStall { ft_sequence: 7 }).to_string(),
+            BridgeNote::SensorWarning(SensorWarning::FtStall { ft_sequence: 7 }).to_string(),
             "net f/t: ft_sequence stalled at 7"
         );
         assert_eq!(
-            GlueNote::SensorInfo(SensorInfo::Cleared {
+            BridgeNote::SensorInfo(SensorInfo::Cleared {
                 condition: SensorCondition::Stale
             })
             .to_string(),
             "net f/t: staleness cleared"
         );
         assert_eq!(
-            GlueNote::RobotInfo(RobotInfo::Pong).to_string(),
+            BridgeNote::RobotInfo(RobotInfo::Pong).to_string(),
             "robot link: PING answered"
         );
-        let state = GlueNote::RobotState {
+        let state = BridgeNote::RobotState {
             position_mm: [400.0, 0.0, 0.1 + 0.2],
             wpr: Wpr {
                 w_deg: 180.0,
