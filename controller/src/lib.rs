@@ -1,4 +1,4 @@
-//! # controller — the palpation controller, pure and sans-IO
+//! # palpate-controller — the palpation controller, pure and sans-IO
 //!
 //! This crate is the decision-making core of palpate: surface contact, static indentation and the autonomous
 //! AR-modulated palpation loop of Konstantinova et al. (paper Fig. 5), with every safety ending the paper leaves
@@ -35,13 +35,57 @@
 //! surface estimate ([`surface`]), or below `geometry.z_floor_mm`: a step that would be is refused, never clamped
 //! to a different size.
 //!
+//! ## Example: a static trial against a toy cell
+//!
+//! The loop below is the whole contract: a robot that finishes each move 10 ms after it was sent
+//! and a sensor that samples a tissue (F = 0.1 N·mm^-1.5 · d^1.5, surface 10 mm below the start) once a
+//! millisecond. The controller finds the contact, indents, measures and retracts.
+//!
 //! ```
-//! use palpate_controller::{Config, Controller, Mode, Output, Timestamp};
-//! let mut c = Controller::new(Config::default(), Mode::Static, Timestamp::ZERO).unwrap();
-//! while let Some(out) = c.poll() {
-//!     if let Output::Command(cmd) = out { /* send cmd to the robot */ let _ = cmd; }
+//! use std::time::Duration;
+//! use palpate_controller::{Command, Config, Controller, EndReason, Input, Mode, Output, Timestamp};
+//!
+//! let config = Config::default();
+//! let surface_z_mm = config.geometry.start_mm[2] - 10.0;
+//! let mut z_mm = config.geometry.start_mm[2];
+//! let mut c = Controller::new(config, Mode::Static, Timestamp::ZERO)?;
+//! let mut in_flight: Option<(u32, f64, Timestamp)> = None; // seq, target z, done at
+//! let mut outcome = None;
+//! let mut t_ms = 0;
+//! while outcome.is_none() {
+//!     let now = Timestamp::from_ms(t_ms);
+//!     // Mutate: what happened since the last turn, with the current time.
+//!     if let Some((seq, target_z_mm, done_at)) = in_flight
+//!         && now >= done_at
+//!     {
+//!         z_mm = target_z_mm;
+//!         in_flight = None;
+//!         c.handle(now, Input::MoveDone { seq });
+//!     }
+//!     let depth_mm = (surface_z_mm - z_mm).max(0.0);
+//!     c.handle(now, Input::Force { sample_time: now, fz_n: 0.1 * depth_mm.powf(1.5) });
+//!     // Drain: send every command, stop on Finished.
+//!     while let Some(out) = c.poll() {
+//!         match out {
+//!             Output::Command(Command::MoveTo { seq, target_mm, .. }) => {
+//!                 in_flight = Some((seq, target_mm[2], now.saturating_add(Duration::from_millis(10))));
+//!             }
+//!             Output::Command(Command::Stop) => in_flight = None,
+//!             Output::Finished(o) => outcome = Some(o),
+//!             _ => {} // events: log them
+//!         }
+//!     }
+//!     t_ms += 1; // wait: the next sample is the next input (poll_timeout is never later here)
 //! }
-//! assert!(c.poll_timeout().is_some());
+//! let outcome = outcome.unwrap();
+//! assert_eq!(outcome.reason, EndReason::StaticComplete);
+//! let contact_z_mm = outcome.summary.contact_z_mm.unwrap();
+//! assert!((contact_z_mm - surface_z_mm).abs() < 1.0);
+//! // A static trial's stiffness (kPa) is the threshold of the autonomous trial at the same site.
+//! let stiffness_kpa = outcome.summary.threshold_kpa.unwrap();
+//! assert!(stiffness_kpa > 0.0);
+//! assert!(matches!(Mode::after_static(&outcome.summary), Some(Mode::Autonomous { .. })));
+//! # Ok::<(), palpate_controller::ConfigError>(())
 //! ```
 
 pub mod ar;

@@ -3,7 +3,7 @@
 //!
 //! A recording of the real-time runner (`palpate run`, `palpate demo`, `palpate experiment
 //! --config`, with `recording.raw_bytes` on) holds every input of a trial, as the
-//! [`Host`](crate::host::Host) traces it with [`HostOptions::record_raw`]:
+//! [`Host`] traces it with [`HostOptions::record_raw`]:
 //! - `/replay/checkpoint`: at the trial's start, the session config, the mode, the start time and the
 //!   state of both pure link state machines ([`Checkpoint`], CBOR: exact floats, NaN included);
 //! - `/raw/netft/rx`, `/raw/fanuc/rx`, `/raw/fanuc/state/rx`: every datagram and every chunk of
