@@ -25,6 +25,21 @@ pub(super) fn print_json<T: Serialize>(command: &str, value: &T) {
     }
 }
 
+/// Prints `value` as indented JSON on stdout (the `--json` summaries); a value that cannot be
+/// written says so on stderr, after `command` (`palpate faults`), and gives `false`.
+pub(super) fn print_json_pretty<T: Serialize>(command: &str, value: &T) -> bool {
+    match serde_json::to_string_pretty(value) {
+        Ok(text) => {
+            println!("{text}");
+            true
+        }
+        Err(e) => {
+            eprintln!("{command}: json: {e}");
+            false
+        }
+    }
+}
+
 pub(super) fn load_config(path: &Path) -> Result<CellConfig, i32> {
     CellConfig::load(path).map_err(|e| {
         eprintln!("palpate: config: {e}");
@@ -166,10 +181,7 @@ pub(super) fn finish(
             out_dir,
             exit_code: code,
         };
-        match serde_json::to_string_pretty(&summary) {
-            Ok(text) => println!("{text}"),
-            Err(e) => eprintln!("palpate: json: {e}"),
-        }
+        print_json_pretty("palpate", &summary);
     } else {
         print!("{}", report::table(trials));
         if let Some(dir) = out_dir {

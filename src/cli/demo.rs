@@ -15,7 +15,7 @@ use super::trials::run_plan;
 use crate::rt::cellconfig::CellConfig;
 use crate::rt::embedded::{EmulatorAddrs, EmulatorOptions, Emulators};
 use crate::rt::recording::{Recorder, RecorderOptions};
-use crate::rt::runner::CellConnection;
+use crate::rt::runner::{CellConnection, safety_fault};
 
 pub(super) struct DemoOptions {
     pub(super) phantom: Preset,
@@ -188,22 +188,11 @@ pub(super) fn demo_virtual(opts: DemoOptions) -> i32 {
             "simulated",
             false,
         );
-        if let Some(v) = report
-            .outcome
-            .as_ref()
-            .and_then(|o| o.safety_violation.as_ref())
-        {
-            summary.faults.push(format!("safety monitor: {v}"));
-        }
-        match recorder.finish() {
-            Ok(files) => {
-                summary.files.push(files.mcap);
-                summary.files.push(files.csv);
-            }
-            Err(e) => {
-                eprintln!("palpate: {e}");
-                code = exit::ERROR;
-            }
+        summary
+            .faults
+            .extend(report.outcome.as_ref().and_then(safety_fault));
+        if let Err(c) = summary.finish_recording(recorder) {
+            code = c;
         }
         let figure_threshold = match mode {
             Mode::Autonomous { threshold_kpa, .. } => Some(threshold_kpa),

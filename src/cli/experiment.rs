@@ -356,10 +356,7 @@ pub(super) fn experiment(args: &ExperimentArgs, json: bool) -> i32 {
             simulated_s: report.timing.simulated_s,
             exit_code: exit::OK,
         };
-        match serde_json::to_string_pretty(&summary) {
-            Ok(text) => println!("{text}"),
-            Err(e) => eprintln!("palpate experiment: json: {e}"),
-        }
+        super::common::print_json_pretty("palpate experiment", &summary);
     } else {
         println!(
             "palpate experiment: seed {}, {} trials per location and mode, {} ({} threads, {:.1} s wall, {:.0} s {})",

@@ -97,10 +97,7 @@ fn conclude(report: &CampaignReport, path: &Path, wall_s: f64, threads: usize, j
             threads,
             exit_code: code,
         };
-        match serde_json::to_string_pretty(&summary) {
-            Ok(text) => println!("{text}"),
-            Err(e) => eprintln!("palpate faults: json: {e}"),
-        }
+        super::common::print_json_pretty("palpate faults", &summary);
     } else {
         println!(
             "palpate faults: seed {}, {} seeds per class, shard {}: {} of {} scenarios in {:.1} s on {} threads (simulated time)",

@@ -16,12 +16,8 @@ pub(super) fn fit_ar(
     match fitar::fit_file(file, column, order, method) {
         Ok(report) => {
             if json {
-                match serde_json::to_string_pretty(&report) {
-                    Ok(text) => println!("{text}"),
-                    Err(e) => {
-                        eprintln!("palpate fit-ar: json: {e}");
-                        return exit::ERROR;
-                    }
+                if !super::common::print_json_pretty("palpate fit-ar", &report) {
+                    return exit::ERROR;
                 }
             } else {
                 print!("{report}");

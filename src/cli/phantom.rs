@@ -256,12 +256,8 @@ fn curve(args: &CurveArgs, json: bool) -> i32 {
         return exit::ERROR;
     }
     if json {
-        match serde_json::to_string_pretty(&report) {
-            Ok(text) => println!("{text}"),
-            Err(e) => {
-                eprintln!("palpate phantom curve: json: {e}");
-                return exit::ERROR;
-            }
+        if !super::common::print_json_pretty("palpate phantom curve", &report) {
+            return exit::ERROR;
         }
     } else {
         println!(
@@ -424,12 +420,8 @@ fn fit(
         code = exit::ERROR;
     }
     if json {
-        match serde_json::to_string_pretty(&report) {
-            Ok(text) => println!("{text}"),
-            Err(e) => {
-                eprintln!("palpate phantom fit: json: {e}");
-                return exit::ERROR;
-            }
+        if !super::common::print_json_pretty("palpate phantom fit", &report) {
+            return exit::ERROR;
         }
     } else {
         print!("{report}");

@@ -8,12 +8,8 @@ pub(super) fn replay(file: &Path, json: bool) -> i32 {
     match crate::rt::replay::replay_file(file) {
         Ok(report) => {
             if json {
-                match serde_json::to_string_pretty(&report) {
-                    Ok(text) => println!("{text}"),
-                    Err(e) => {
-                        eprintln!("palpate replay: {e}");
-                        return exit::ERROR;
-                    }
+                if !super::common::print_json_pretty("palpate replay", &report) {
+                    return exit::ERROR;
                 }
             } else {
                 println!("{report}");

@@ -10,6 +10,7 @@ use serde::Serialize;
 use crate::analysis::figures::{Trace, traces_svg};
 use crate::host::session::{SessionEvent, SessionOutcome};
 use crate::host::trace::{TraceItem, TraceSink};
+use crate::rt::recording::Recorder;
 
 pub use crate::host::trace::Tee;
 
@@ -204,6 +205,24 @@ impl TrialSummary {
             latency_p99_us: None,
             jitter_p99_ms: None,
             files: Vec::new(),
+        }
+    }
+}
+
+impl TrialSummary {
+    /// Finishes `recorder` and lists its files (the MCAP and the CSV file); when it cannot finish,
+    /// prints why and returns [`super::exit::ERROR`].
+    pub(crate) fn finish_recording(&mut self, recorder: Recorder) -> Result<(), i32> {
+        match recorder.finish() {
+            Ok(files) => {
+                self.files.push(files.mcap);
+                self.files.push(files.csv);
+                Ok(())
+            }
+            Err(e) => {
+                eprintln!("palpate: {e}");
+                Err(super::exit::ERROR)
+            }
         }
     }
 }

@@ -80,10 +80,7 @@ fn conclude(report: &SweepReport, files: &[&Path], wall_s: f64, threads: usize, 
             files: files.to_vec(),
             exit_code: code,
         };
-        match serde_json::to_string_pretty(&summary) {
-            Ok(text) => println!("{text}"),
-            Err(e) => eprintln!("palpate sweep: json: {e}"),
-        }
+        super::common::print_json_pretty("palpate sweep", &summary);
     } else {
         println!(
             "palpate sweep: {} of {} points (shard {}), {trials} trials in {wall_s:.1} s on {threads} threads ({trials_per_s:.0} trials/s)",

@@ -70,16 +70,7 @@ async fn recorded_trial(
         99.0,
         cell.session.controller.autonomous.iteration_ms,
     );
-    match recorder.finish() {
-        Ok(files) => {
-            summary.files.push(files.mcap);
-            summary.files.push(files.csv);
-        }
-        Err(e) => {
-            eprintln!("palpate: {e}");
-            return Err(exit::ERROR);
-        }
-    }
+    summary.finish_recording(recorder)?;
     let threshold = match mode {
         Mode::Autonomous { threshold_kpa, .. } => Some(threshold_kpa),
         _ => None,

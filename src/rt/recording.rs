@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
+use adapters::netft::link::Sample;
 use foxglove::messages::{
     FrameTransform, PoseInFrame, Quaternion, Timestamp as FgTimestamp, Vector3,
 };
@@ -72,6 +73,26 @@ pub struct ForceRecord {
     pub ft_sequence: u32,
     /// Status word.
     pub status: u32,
+}
+
+impl ForceRecord {
+    /// The record of `sample` (its wrench, sequence numbers and status word) with the normal force
+    /// `normal_force_n`.
+    pub fn from_sample(sample: &Sample, normal_force_n: f64) -> Self {
+        let [fx_n, fy_n, fz_n, tx_nm, ty_nm, tz_nm] = sample.wrench;
+        Self {
+            fx_n,
+            fy_n,
+            fz_n,
+            tx_nm,
+            ty_nm,
+            tz_nm,
+            normal_force_n,
+            rdt_sequence: sample.rdt_sequence,
+            ft_sequence: sample.ft_sequence,
+            status: sample.status.0,
+        }
+    }
 }
 
 /// The robot's reported Cartesian state.
@@ -642,23 +663,9 @@ impl TraceSink for Recorder {
                 sample,
                 normal_force_n,
             } => {
-                let w = sample.wrench;
-                self.force(
-                    t,
-                    &ForceRecord {
-                        fx_n: w[0],
-                        fy_n: w[1],
-                        fz_n: w[2],
-                        tx_nm: w[3],
-                        ty_nm: w[4],
-                        tz_nm: w[5],
-                        // The recording's field is a float: NaN while the session tares.
-                        normal_force_n: normal_force_n.unwrap_or(f64::NAN),
-                        rdt_sequence: sample.rdt_sequence,
-                        ft_sequence: sample.ft_sequence,
-                        status: sample.status.0,
-                    },
-                );
+                // The recording's field is a float: NaN while the session tares.
+                let normal_force_n = normal_force_n.unwrap_or(f64::NAN);
+                self.force(t, &ForceRecord::from_sample(sample, normal_force_n));
             }
             TraceItem::RobotState {
                 position_mm,

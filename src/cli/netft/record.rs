@@ -79,22 +79,9 @@ pub(super) async fn record(args: &SensorArgs, duration: f64, out: &Path, json: b
             }
             last = now;
             samples += 1;
-            let w = s.wrench;
-            recorder.force(
-                now,
-                &ForceRecord {
-                    fx_n: w[0],
-                    fy_n: w[1],
-                    fz_n: w[2],
-                    tx_nm: w[3],
-                    ty_nm: w[4],
-                    tz_nm: w[5],
-                    normal_force_n: mounting.normal_force_n([w[0], w[1], w[2]]),
-                    rdt_sequence: s.rdt_sequence,
-                    ft_sequence: s.ft_sequence,
-                    status: s.status.0,
-                },
-            );
+            let [fx, fy, fz, ..] = s.wrench;
+            let normal_force_n = mounting.normal_force_n([fx, fy, fz]);
+            recorder.force(now, &ForceRecord::from_sample(s, normal_force_n));
             if last >= next_progress {
                 next_progress = last + Duration::from_millis(200);
                 spinner.message(format!(

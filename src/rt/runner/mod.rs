@@ -146,6 +146,15 @@ impl ProbeReport {
     }
 }
 
+/// The fault line of the safety monitor's latch in `outcome`, if it latched: what a trial's faults
+/// list says of it.
+pub fn safety_fault(outcome: &SessionOutcome) -> Option<String> {
+    outcome
+        .safety_violation
+        .as_ref()
+        .map(|v| format!("safety monitor: {v}"))
+}
+
 /// How one trial ended, and its loop statistics.
 #[derive(Debug, Clone)]
 pub struct TrialResult {
@@ -470,13 +479,7 @@ impl CellConnection {
         if let Some(text) = gave_up {
             faults.push(text.into());
         }
-        if let Some(v) = log
-            .outcome
-            .as_ref()
-            .and_then(|o| o.safety_violation.as_ref())
-        {
-            faults.push(format!("safety monitor: {v}"));
-        }
+        faults.extend(log.outcome.as_ref().and_then(safety_fault));
         Ok(TrialResult {
             mode,
             outcome: log.outcome,
