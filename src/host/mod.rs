@@ -67,6 +67,37 @@ const STANDBY_NOTES_MAX: usize = 64;
 /// The reason the session is given by [`Host::interrupt`].
 pub const INTERRUPT_REASON: &str = "operator interrupt (SIGINT)";
 
+/// How long the retract may take after [`Host::interrupt`] before the host latches a stop and gives
+/// up on the trial.
+pub const INTERRUPT_RETRACT_S: f64 = 20.0;
+
+/// How long past the controller's own `limits.max_trial_s` the host waits for a session that does
+/// not end (a device that never answers) before it latches a stop and gives up on the trial.
+pub const TRIAL_BACKSTOP_S: f64 = 120.0;
+
+/// Why the host gave up on a trial whose session had not ended: it latched a stop on the Fanuc link
+/// and logged this as a fault. The driver ends the trial ([`Host::gave_up`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum GiveUp {
+    /// The retract after an interrupt took longer than [`INTERRUPT_RETRACT_S`].
+    RetractTimeout,
+    /// The trial ran [`TRIAL_BACKSTOP_S`] past the controller's `max_trial_s`.
+    Backstop,
+    /// A second interrupt.
+    SecondInterrupt,
+}
+
+impl std::fmt::Display for GiveUp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::RetractTimeout => "gave up waiting for the retract",
+            Self::Backstop => "gave up: the trial outlived max_trial_s by the host's backstop",
+            Self::SecondInterrupt => "second interrupt: stop latched",
+        })
+    }
+}
+
 /// Tags of the `/raw/wake` channel: the calls into the host that carry no received bytes.
 pub mod wake {
     /// [`super::Host::service`] at the message's time.
@@ -117,6 +148,15 @@ struct Trial {
     log: TrialLog,
     /// The Fanuc link's latch last reported as a fault.
     reported_latch: Option<FanucFault>,
+    /// When the host gives up on a session that has not ended: [`TRIAL_BACKSTOP_S`] past
+    /// `max_trial_s` from the start, brought forward to [`INTERRUPT_RETRACT_S`] after an interrupt.
+    give_up_at: Duration,
+    /// Why the give-up deadline is what it is.
+    give_up: GiveUp,
+    /// [`Host::interrupt`] was called during this trial.
+    interrupted: bool,
+    /// The host gave up (and latched a stop).
+    gave_up: Option<GiveUp>,
 }
 
 /// What the host saw while no trial ran (a probe of the cell).
@@ -219,6 +259,12 @@ impl Host {
         self.trial.as_ref().and_then(|t| t.log.outcome.as_ref())
     }
 
+    /// Whether the host gave up on the running trial (a stop is latched; its session will not end
+    /// by itself): the driver ends the trial.
+    pub fn gave_up(&self) -> Option<GiveUp> {
+        self.trial.as_ref().and_then(|t| t.gave_up)
+    }
+
     /// The links as they are now, with a session about to start at `t0` (what a replay starts
     /// from).
     pub fn checkpoint(&self, t0: Duration, mode: Mode, session: &SessionConfig) -> Checkpoint {
@@ -251,6 +297,9 @@ impl Host {
                 Err(e) => tracing::warn!(error = %e, "replay checkpoint not recorded"),
             }
         }
+        let backstop_s = session.config().controller.limits.max_trial_s + TRIAL_BACKSTOP_S;
+        let give_up_at =
+            now.saturating_add(Duration::try_from_secs_f64(backstop_s).unwrap_or(Duration::MAX));
         let mut bridge = FanucBridge::new();
         bridge.start(now, &mut self.fanuc);
         self.dirty = true;
@@ -260,6 +309,10 @@ impl Host {
             bridge,
             log: TrialLog::default(),
             reported_latch: None,
+            give_up_at,
+            give_up: GiveUp::Backstop,
+            interrupted: false,
+            gave_up: None,
         });
         Ok(())
     }
@@ -319,13 +372,31 @@ impl Host {
         self.netft_touched = true;
     }
 
-    /// The operator asked to stop (the first Ctrl-C): the session is told the robot must stop; the
-    /// controller ends and the retract is commanded at the next [`Host::service`].
+    /// The operator asked to stop (Ctrl-C). The first time in a trial the session is told the
+    /// robot must stop: the controller ends and the retract is commanded at the next
+    /// [`Host::service`], which must see the trial end within [`INTERRUPT_RETRACT_S`] or the host
+    /// gives up ([`GiveUp::RetractTimeout`]). A second interrupt latches a stop on the Fanuc link at
+    /// once and gives up ([`GiveUp::SecondInterrupt`]): the driver writes what the host transmits
+    /// and ends the trial.
     pub fn interrupt<S: TraceSink + ?Sized>(&mut self, now: Duration, sink: &mut S) {
         self.raw(sink, now, RawLink::Wake, wake::INTERRUPT);
-        if let Some(trial) = self.trial.as_mut() {
-            trial.session.on_robot_fault(now, INTERRUPT_REASON.into());
-            trial.log.fault(INTERRUPT_REASON.into());
+        if let Some(trial) = self.trial.as_mut()
+            && trial.gave_up.is_none()
+        {
+            if trial.interrupted {
+                trial.give_up(now, GiveUp::SecondInterrupt, &mut self.fanuc);
+                self.robot_touched = true;
+            } else {
+                trial.interrupted = true;
+                trial.session.on_robot_fault(now, INTERRUPT_REASON.into());
+                trial.log.fault(INTERRUPT_REASON.into());
+                let retract = Duration::from_secs_f64(INTERRUPT_RETRACT_S);
+                let at = now.saturating_add(retract);
+                if at < trial.give_up_at {
+                    trial.give_up_at = at;
+                    trial.give_up = GiveUp::RetractTimeout;
+                }
+            }
         }
         self.dirty = true;
     }
@@ -389,10 +460,17 @@ impl Host {
         {
             next = t;
         }
-        if let Some(t) = self.trial.as_ref().and_then(|t| t.session.poll_timeout())
-            && t < next
-        {
-            next = t;
+        if let Some(trial) = self.trial.as_ref() {
+            if let Some(t) = trial.session.poll_timeout()
+                && t < next
+            {
+                next = t;
+            }
+            if let Some(t) = trial.give_up_deadline()
+                && t < next
+            {
+                next = t;
+            }
         }
         next
     }
@@ -432,6 +510,13 @@ impl Host {
             self.netft_touched = true;
         }
         let rounds_max = self.service_rounds_max();
+        if let Some(trial) = self.trial.as_mut()
+            && trial.give_up_deadline().is_some_and(|t| now >= t)
+        {
+            let why = trial.give_up;
+            trial.give_up(now, why, &mut self.fanuc);
+            self.robot_touched = true;
+        }
         match self.trial.as_mut() {
             Some(trial) => {
                 let netft = self.netft_touched.then_some(&mut self.netft);
@@ -502,6 +587,20 @@ impl Host {
 }
 
 impl Trial {
+    /// When the host gives up on this trial, while its session runs and it has not given up.
+    #[inline]
+    fn give_up_deadline(&self) -> Option<Duration> {
+        (self.gave_up.is_none() && self.log.outcome.is_none()).then_some(self.give_up_at)
+    }
+
+    /// Latches a stop on the Fanuc link and logs why the host gives up.
+    fn give_up(&mut self, now: Duration, why: GiveUp, fanuc: &mut FanucLink) {
+        tracing::warn!(%why, "giving up on the trial: latching a stop");
+        fanuc.stop(now);
+        self.gave_up = Some(why);
+        self.log.fault(why.to_string());
+    }
+
     /// `netft`: the Net F/T link when it was touched (its events are drained), else `None`.
     fn service<S: TraceSink + ?Sized>(
         &mut self,

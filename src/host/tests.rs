@@ -194,6 +194,7 @@ fn assert_deadline_is_the_earliest(host: &Host) {
         host.fanuc().poll_timeout(),
         host.netft().poll_timeout(),
         host.session().and_then(Session::poll_timeout),
+        host.trial.as_ref().and_then(Trial::give_up_deadline),
     ]
     .into_iter()
     .flatten()
@@ -632,5 +633,122 @@ fn work_left_by_the_last_service_round_is_due_at_once() {
     assert!(
         bench.host.poll_timeout() > now,
         "nothing is left: the next timer"
+    );
+}
+
+impl RobotBench {
+    /// A bench whose session retracts at 0.05 mm/s with a move timeout of ten minutes: its retract
+    /// outlasts every give-up of the host, and nothing else ends the trial.
+    fn with_a_slow_retract() -> Self {
+        let mut bench = Self::new();
+        bench.session.controller.speeds.retract_mm_s = 0.05;
+        bench.session.controller.limits.move_timeout_ms = 600_000.0;
+        bench
+    }
+
+    /// Steps until the host gives up or `until`; returns when it gave up (the step's time).
+    fn step_until_given_up(&mut self, until: Duration) -> Option<Duration> {
+        while self.host.gave_up().is_none() && self.now < until {
+            assert!(
+                self.host.outcome().is_none(),
+                "the session ended at {:?}",
+                self.now
+            );
+            self.step();
+        }
+        self.host.gave_up().map(|_| self.now)
+    }
+}
+
+#[test]
+fn the_host_gives_up_on_a_retract_that_outlasts_the_interrupt_allowance() {
+    let mut bench = RobotBench::with_a_slow_retract();
+    let session = bench.session.clone();
+    bench
+        .host
+        .start_trial(bench.now, session, Mode::Static, &mut bench.sink)
+        .expect("a valid trial");
+    while bench.now < ms(1000) {
+        bench.step();
+    }
+    let interrupted_at = bench.now;
+    bench.host.interrupt(interrupted_at, &mut bench.sink);
+    let allowance = Duration::from_secs_f64(INTERRUPT_RETRACT_S);
+    assert!(
+        bench.host.poll_timeout() <= interrupted_at + allowance,
+        "the give-up is one of the host's deadlines"
+    );
+    let gave_up_at = bench
+        .step_until_given_up(interrupted_at + allowance + ms(5000))
+        .expect("the host gives up on the retract");
+    assert_eq!(gave_up_at, interrupted_at + allowance);
+    assert_eq!(bench.host.gave_up(), Some(GiveUp::RetractTimeout));
+    assert!(bench.host.outcome().is_none(), "the session had not ended");
+    assert_eq!(
+        bench.stops_sent.last(),
+        Some(&gave_up_at),
+        "the latched stop left with the give-up"
+    );
+    assert!(
+        bench.sink.requests.last().is_some_and(is_retract),
+        "the retract was under way"
+    );
+    let log = bench.host.end_trial().expect("a trial");
+    assert_eq!(
+        log.faults,
+        [INTERRUPT_REASON, "gave up waiting for the retract"],
+        "the give-up is the trial's fault, in words"
+    );
+}
+
+#[test]
+fn the_host_gives_up_on_a_session_that_outlives_its_limit_by_the_backstop() {
+    let mut bench = RobotBench::with_a_slow_retract();
+    bench.session.controller.limits.max_trial_s = 2.0;
+    let session = bench.session.clone();
+    let t0 = bench.now;
+    bench
+        .host
+        .start_trial(t0, session, Mode::Static, &mut bench.sink)
+        .expect("a valid trial");
+    let backstop = t0 + Duration::from_secs_f64(2.0 + TRIAL_BACKSTOP_S);
+    let gave_up_at = bench
+        .step_until_given_up(backstop + ms(5000))
+        .expect("the host gives up at the backstop");
+    assert_eq!(gave_up_at, backstop);
+    assert_eq!(bench.host.gave_up(), Some(GiveUp::Backstop));
+    assert!(bench.sink.requests.last().is_some_and(is_retract));
+    assert_eq!(bench.stops_sent.last(), Some(&gave_up_at));
+    let log = bench.host.end_trial().expect("a trial");
+    assert_eq!(
+        log.faults.last().map(String::as_str),
+        Some(&*GiveUp::Backstop.to_string())
+    );
+    // Once the host gave up, no deadline of its own is left.
+    assert!(bench.host.poll_timeout() < Duration::MAX);
+}
+
+#[test]
+fn a_second_interrupt_latches_a_stop_at_once_and_gives_up() {
+    let mut bench = RobotBench::approaching();
+    bench.host.interrupt(bench.now, &mut bench.sink);
+    bench.service();
+    assert_eq!(bench.host.gave_up(), None, "one interrupt retracts");
+    bench.step();
+    let (stops, second_at) = (bench.stops_sent.len(), bench.now);
+    bench.host.interrupt(second_at, &mut bench.sink);
+    assert_eq!(bench.host.gave_up(), Some(GiveUp::SecondInterrupt));
+    bench.service();
+    assert_eq!(
+        bench.stops_sent[stops..],
+        [second_at],
+        "the stop left at once"
+    );
+    // A third interrupt changes nothing.
+    bench.host.interrupt(second_at, &mut bench.sink);
+    let log = bench.host.end_trial().expect("a trial");
+    assert_eq!(
+        log.faults,
+        [INTERRUPT_REASON, "second interrupt: stop latched"]
     );
 }

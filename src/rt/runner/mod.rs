@@ -41,8 +41,8 @@ pub use stats::LoopStats;
 /// The reason the session is given on the first Ctrl-C.
 pub use crate::host::INTERRUPT_REASON;
 
-/// How long the retract may take after Ctrl-C before the runner latches a stop and gives up.
-pub const INTERRUPT_RETRACT_S: f64 = 20.0;
+/// How long the retract may take after Ctrl-C before the host latches a stop and gives up.
+pub use crate::host::INTERRUPT_RETRACT_S;
 /// A byte stream to the robot (TCP or serial).
 pub use adapters::fanuc::transport::RobotStream;
 
@@ -431,41 +431,34 @@ impl CellConnection {
         self.last_arrival = None;
         let started = Instant::now();
         let mut interrupted = false;
-        let mut gave_up: Option<&'static str> = None;
-        let mut give_up_at: Option<Duration> = None;
-        // A backstop far beyond the controller's own limit, in case a device never answers.
-        let backstop = t0 + Duration::from_secs_f64(config.controller.limits.max_trial_s + 120.0);
         let mut arrival: Option<Instant> = None;
+        // Every timer and give-up is the host's (the retract after an interrupt, the backstop past
+        // the controller's own limit, the second interrupt): the loop only reports wakes and ends
+        // when the session ended or the host gave up.
         loop {
             watch.moved = false;
             self.service(&mut watch, sink).await;
             if let (Some(arrived), true) = (arrival.take(), watch.moved) {
                 self.stats.push_latency(arrived.elapsed());
             }
-            if self.host.outcome().is_some() {
+            if self.host.outcome().is_some() || self.host.gave_up().is_some() {
                 break;
             }
-            let now = self.now();
-            if give_up_at.is_some_and(|t| now >= t) || now >= backstop {
-                gave_up = Some("gave up waiting for the retract");
-                self.stop(sink, now).await;
-                break;
-            }
-            let deadline = [give_up_at, Some(backstop)].into_iter().flatten().min();
-            match self.wait(sink, deadline).await {
-                Wake::Interrupt if !interrupted => {
-                    interrupted = true;
-                    let now = self.now();
-                    tracing::warn!("interrupted: stopping and retracting");
-                    give_up_at = Some(now + Duration::from_secs_f64(INTERRUPT_RETRACT_S));
-                    self.host.interrupt(now, sink);
-                }
+            match self.wait(sink, None).await {
                 Wake::Interrupt => {
                     let now = self.now();
-                    tracing::warn!("second interrupt: latching a stop now");
-                    gave_up = Some("second interrupt: stop latched");
-                    self.stop(sink, now).await;
-                    break;
+                    if interrupted {
+                        tracing::warn!("second interrupt: latching a stop now");
+                    } else {
+                        tracing::warn!("interrupted: stopping and retracting");
+                    }
+                    interrupted = true;
+                    self.host.interrupt(now, sink);
+                    if self.host.gave_up().is_some() {
+                        // The stop the host latched goes out now.
+                        self.flush(sink).await;
+                        break;
+                    }
                 }
                 Wake::Datagrams { arrived } => arrival = Some(arrived),
                 Wake::Robot | Wake::Timer => {}
@@ -476,9 +469,6 @@ impl CellConnection {
         self.stats.set_iterations(&watch.iteration_at);
         let log = self.host.end_trial().unwrap_or_default();
         let mut faults = log.faults;
-        if let Some(text) = gave_up {
-            faults.push(text.into());
-        }
         faults.extend(log.outcome.as_ref().and_then(safety_fault));
         Ok(TrialResult {
             mode,
@@ -502,12 +492,6 @@ impl CellConnection {
                 inner: &mut *sink,
             },
         );
-        self.flush(sink).await;
-    }
-
-    /// Latches a stop on the Fanuc link (traced for replay) and writes it.
-    async fn stop(&mut self, sink: &mut dyn TraceSink, now: Duration) {
-        self.host.stop(now, sink);
         self.flush(sink).await;
     }
 
