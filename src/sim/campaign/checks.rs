@@ -62,7 +62,11 @@ pub enum PropertyViolation {
         floor_z_mm: f64,
     },
     /// A move target below the floor (or not a number).
-    #[error("{kind:?} target {target_mm:?} below the floor {floor_z_mm:.3} mm")]
+    #[error(
+        "{} target {} below the floor {floor_z_mm:.3} mm",
+        .kind.name(),
+        crate::host::fixed_precision::position_mm(*.target_mm)
+    )]
     TargetBelowFloor {
         /// The move's kind.
         kind: MoveKind,
@@ -72,7 +76,11 @@ pub enum PropertyViolation {
         floor_z_mm: f64,
     },
     /// A move target more than [`DEPTH_BELOW_CONTACT_MAX_MM`] below contact.
-    #[error("{kind:?} target {target_mm:?} is {depth_mm:.3} mm below contact {contact_z_mm:.3} mm")]
+    #[error(
+        "{} target {} is {depth_mm:.3} mm below contact {contact_z_mm:.3} mm",
+        .kind.name(),
+        crate::host::fixed_precision::position_mm(*.target_mm)
+    )]
     TargetTooDeep {
         /// The move's kind.
         kind: MoveKind,
@@ -84,7 +92,7 @@ pub enum PropertyViolation {
         contact_z_mm: f64,
     },
     /// The last move is not a retract.
-    #[error("the last move is a {kind:?}, not a retract")]
+    #[error("the last move is a {}, not a retract", .kind.name())]
     LastMoveNotRetract {
         /// The last move's kind.
         kind: MoveKind,
@@ -234,7 +242,10 @@ mod tests {
                 ..
             }
         ));
-        assert!(v[0].to_string().contains("below the floor"), "{}", v[0]);
+        assert_eq!(
+            v[0].to_string(),
+            "step target (400.000, 0.000, 29.000) mm below the floor 30.000 mm"
+        );
         // NaN is never "above the floor".
         let (v, _) = command_violations(
             &[
@@ -269,7 +280,7 @@ mod tests {
                 kind: MoveKind::Step
             }]
         );
-        assert_eq!(v[0].to_string(), "the last move is a Step, not a retract");
+        assert_eq!(v[0].to_string(), "the last move is a step, not a retract");
         let (v, _) = command_violations(&[], 30.0, None);
         assert_eq!(v, vec![PropertyViolation::NoMove]);
     }
