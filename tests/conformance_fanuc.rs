@@ -232,7 +232,7 @@ async fn a_dead_robot_latches_the_client_within_the_peer_bound() {
 /// Waits until the robot is at rest at `target` (CART_STATE not in motion, within the tolerance,
 /// `done_seq` at least `seq`).
 async fn at_rest_at(
-    c: &mut adapters::fanuc::transport::FanucClient,
+    c: &mut adapters::fanuc::client::FanucClient,
     target: Pose,
     seq: i32,
 ) -> CartState {

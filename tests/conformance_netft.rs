@@ -9,7 +9,8 @@ use std::time::Duration;
 
 use adapters::netft::config::ConfigSource;
 use adapters::netft::link::{Event, Order, Sample};
-use adapters::netft::transport::{self, NetFtStream};
+use adapters::netft::stream::NetFtStream;
+use adapters::netft::transport;
 use adapters::netft::wire::{
     self, ForceUnit, RdtCommand, RdtRecord, RdtRequest, ReadFtReply, TcpCommand, TorqueUnit,
 };

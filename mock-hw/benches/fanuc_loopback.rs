@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use adapters::fanuc::envelope::Envelope;
 use adapters::fanuc::link::{Event, LinkConfig};
-use adapters::fanuc::transport::FanucClient;
+use adapters::fanuc::client::FanucClient;
 use adapters::fanuc::wire::{
     Body, CartMove, CartState, Decoder, Frame, Heartbeat, Pose, RobotStatus, Termination,
 };

@@ -9,7 +9,8 @@ use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant};
 
 use adapters::netft::link::LinkConfig;
-use adapters::netft::transport::{NetFtStream, TransportConfig};
+use adapters::netft::stream::NetFtStream;
+use adapters::netft::transport::TransportConfig;
 use adapters::netft::wire::{RdtCommand, RdtRequest};
 use palpate_mock_hw::netft::{ConstantWrench, MockNetFt, MockPorts, NetFtOptions};
 

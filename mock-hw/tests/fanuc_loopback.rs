@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use adapters::fanuc::envelope::Envelope;
 use adapters::fanuc::link::{Event, Fault, LinkConfig};
-use adapters::fanuc::transport::FanucClient;
+use adapters::fanuc::client::FanucClient;
 use adapters::fanuc::wire::{
     Body, CartMove, Decoder, Frame, Pose, RejectReason, ReplyCode, Termination,
 };

@@ -5,7 +5,8 @@ use std::time::Duration;
 
 use adapters::netft::config::ConfigSource;
 use adapters::netft::link::{Event, Fault, FaultKind, LinkConfig};
-use adapters::netft::transport::{self, NetFtStream, TransportConfig};
+use adapters::netft::stream::NetFtStream;
+use adapters::netft::transport::{self, TransportConfig};
 use adapters::netft::wire::{RdtCommand, RdtRequest};
 use adapters::netft::{DeviceConfig, Scaling};
 use palpate_mock_hw::netft::{

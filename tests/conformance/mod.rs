@@ -25,7 +25,8 @@ use std::time::Duration;
 
 use adapters::fanuc::envelope::Envelope;
 use adapters::fanuc::link::{Event, LinkConfig, MoveError};
-use adapters::fanuc::transport::{FanucClient, Snapshot, TransportError};
+use adapters::fanuc::client::{FanucClient, Snapshot};
+use adapters::fanuc::transport::TransportError;
 use adapters::fanuc::wire::{CartState, Pose, Termination};
 use adapters::netft::link::LinkConfig as NetFtLinkConfig;
 use adapters::netft::transport::TransportConfig;

@@ -6,7 +6,7 @@
 //! streams and the clock; the peer owns every decision, the envelope and the depth limit among
 //! them. Everything that talks to a robot goes through it: the real-time runner (which feeds the
 //! host from [`FanucDriver::feed`] inside its own `select!` over both devices), the bench tools and
-//! [`super::transport::FanucClient`] (which call [`FanucDriver::wait`]).
+//! [`super::client::FanucClient`] (which call [`FanucDriver::wait`]).
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), palpate_adapters::fanuc::TransportError> {

@@ -5,7 +5,7 @@
 //! holds the link (palpate's host, which drives a whole cell). The driver owns only the IO and the
 //! clock; the peer owns every decision. Everything that talks to a box goes through it: the
 //! real-time runner (which feeds the host from [`NetftDriver::feed`] inside its own `select!` over
-//! both devices), the bench tools and [`super::transport::NetFtStream`] (which call
+//! both devices), the bench tools and [`super::stream::NetFtStream`] (which call
 //! [`NetftDriver::wait`]).
 //!
 //! Time is the driver's epoch (an [`Instant`] the caller chooses, so two drivers can share one

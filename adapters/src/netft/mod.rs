@@ -11,7 +11,8 @@
 //!   settings CGI pages (`comm.cgi`, `setting.cgi`, `config.cgi`, `moncon.cgi`) as typed parameters.
 //! - [`nano17`] (pure): the Nano17's published resolution per calibration.
 //! - [`transport`] (tokio): configuration discovery (override, HTTP, TCP READCALINFO), the UDP
-//!   socket with a large receive buffer, and [`NetFtStream`], a task over the driver.
+//!   socket with a large receive buffer.
+//! - [`stream`] (tokio): [`NetFtStream`], a task over the driver, with channels.
 //! - [`driver`] (tokio): the one driver of a box — open (discovery, socket) and the wait → feed →
 //!   flush loop around the link or anything that holds it.
 
@@ -22,11 +23,15 @@ pub mod http;
 pub mod link;
 pub mod nano17;
 #[cfg(feature = "tokio")]
+pub mod stream;
+#[cfg(feature = "tokio")]
 pub mod transport;
 pub mod wire;
 
 pub use config::{ConfigSource, DeviceConfig};
 pub use link::{Event, Fault, FaultKind, Link, LinkConfig, LinkCounters, LinkState, Order, Sample};
 #[cfg(feature = "tokio")]
-pub use transport::{Diagnostics, NetFtStream, TransportConfig, TransportError};
+pub use stream::{Diagnostics, NetFtStream};
+#[cfg(feature = "tokio")]
+pub use transport::{TransportConfig, TransportError};
 pub use wire::{RdtCommand, RdtRecord, RdtRequest, Scaling, Status, WireError};
