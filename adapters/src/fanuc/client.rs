@@ -118,11 +118,13 @@ impl FanucClient {
         Ok(Self::over(config, io))
     }
 
+    #[cfg(feature = "serial")]
     /// Drive a link over one serial line carrying motion and state frames.
     pub fn from_serial(config: LinkConfig, line: tokio_serial::SerialStream) -> Self {
         Self::spawn::<_, tokio_serial::SerialStream>(config, line, None)
     }
 
+    #[cfg(feature = "serial")]
     /// Open a serial port (8N1, no flow control) and drive a link over it.
     ///
     /// # Errors

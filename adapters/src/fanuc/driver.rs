@@ -107,6 +107,7 @@ pub enum RobotAddress {
         /// How long each connect may take.
         timeout: Duration,
     },
+    #[cfg(feature = "serial")]
     /// One RS-232 line (8N1, no flow control) carrying both.
     Serial {
         /// The device path.
@@ -120,6 +121,7 @@ impl std::fmt::Display for RobotAddress {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Tcp { motion, state, .. } => write!(f, "tcp {motion} (motion), {state} (state)"),
+            #[cfg(feature = "serial")]
             Self::Serial { path, baud_rate } => write!(f, "serial {path} at {baud_rate} Bd"),
         }
     }
@@ -302,6 +304,7 @@ async fn connect(address: &RobotAddress) -> Result<RobotIo, TransportError> {
             state,
             timeout,
         } => RobotIo::connect_tcp(*motion, *state, *timeout).await,
+        #[cfg(feature = "serial")]
         RobotAddress::Serial { path, baud_rate } => RobotIo::open_serial(path, *baud_rate),
     }
 }

@@ -24,10 +24,10 @@ pub mod names;
 pub mod transport;
 pub mod wire;
 
-pub use envelope::{Envelope, EnvelopeError};
-pub use link::{ArmError, Event, Fault, Link, LinkConfig, MoveError, Port};
 #[cfg(feature = "tokio")]
 pub use client::{FanucClient, Snapshot};
+pub use envelope::{Envelope, EnvelopeError};
+pub use link::{ArmError, Event, Fault, Link, LinkConfig, MoveError, Port};
 #[cfg(feature = "tokio")]
 pub use transport::TransportError;
 pub use wire::{Body, CommType, Decoder, Frame, Pose, ReplyCode, Termination, WireError};

@@ -19,6 +19,7 @@ pub enum TransportError {
     /// Socket or serial I/O.
     #[error("i/o: {0}")]
     Io(#[from] io::Error),
+    #[cfg(feature = "serial")]
     /// Opening the serial port.
     #[error("serial: {0}")]
     Serial(#[from] tokio_serial::Error),
@@ -66,7 +67,7 @@ pub enum RobotRead {
 }
 
 /// The robot's byte streams as palpate drives them, the one connect, read and write path of the
-/// runner and of [`FanucClient`]: TCP with `TCP_NODELAY` to the motion and state servers, or one
+/// runner and of [`FanucClient`](super::client::FanucClient): TCP with `TCP_NODELAY` to the motion and state servers, or one
 /// serial line carrying both.
 pub struct RobotIo {
     motion: Option<Pin<Box<dyn RobotStream>>>,
@@ -116,6 +117,7 @@ impl RobotIo {
         Ok(Self::new(Box::pin(motion), Some(Box::pin(state))))
     }
 
+    #[cfg(feature = "serial")]
     /// Opens a serial line (8N1, no flow control) carrying motion and state frames.
     ///
     /// # Errors
@@ -215,7 +217,6 @@ async fn connect_one(
     stream.set_nodelay(true).map_err(err)?;
     Ok(stream)
 }
-
 
 async fn read_some<S: AsyncRead + Unpin>(
     stream: &mut Option<S>,

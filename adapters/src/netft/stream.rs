@@ -270,7 +270,6 @@ struct Task {
     last_publish: Duration,
 }
 
-
 impl Task {
     fn drain_events(&mut self) {
         let mut newest = None;

@@ -6,13 +6,18 @@ use std::io;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::time::Duration;
 
+#[cfg(feature = "http")]
 use bytes::Bytes;
+#[cfg(feature = "http")]
 use http_body_util::{BodyExt, Empty};
 use thiserror::Error;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpStream, UdpSocket};
 
-use super::config::{ConfigError, DeviceConfig, parse_netftapi2};
+use super::config::DeviceConfig;
+#[cfg(feature = "http")]
+use super::config::{ConfigError, parse_netftapi2};
+#[cfg(feature = "http")]
 use super::http::Request;
 use super::link::LinkConfig;
 use super::wire::{self, CalInfo, TcpCommand};
@@ -97,6 +102,7 @@ pub enum TransportError {
     Closed,
 }
 
+#[cfg(feature = "http")]
 /// Why an HTTP read failed.
 #[derive(Debug, Error)]
 #[non_exhaustive]
@@ -127,6 +133,7 @@ pub enum HttpError {
     Page(#[from] ConfigError),
 }
 
+#[cfg(feature = "http")]
 /// Performs one HTTP/1.1 GET with hyper and returns the status and body.
 pub async fn http_get(
     addr: SocketAddr,
@@ -162,6 +169,7 @@ pub async fn http_get(
     }
 }
 
+#[cfg(feature = "http")]
 /// Reads the active configuration over HTTP as ATI's demo does: `netftapi2.xml`, then
 /// `netftapi2.xml?index=<setcfgsel>`.
 pub async fn read_config_http(
@@ -225,6 +233,9 @@ pub async fn discover_config(cfg: &TransportConfig) -> Result<DeviceConfig, Tran
         return Ok(o.clone());
     }
     let http_addr = SocketAddr::new(cfg.box_ip, cfg.http_port);
+    #[cfg(not(feature = "http"))]
+    let http_err = String::from("not read: palpate-adapters is built without its http feature");
+    #[cfg(feature = "http")]
     let http_err = match read_config_http(http_addr, cfg.config_timeout).await {
         Ok(c) => return Ok(c),
         Err(e) => e.to_string(),
@@ -276,7 +287,7 @@ pub fn rdt_socket(
     Ok((udp, granted))
 }
 
-/// What an [`RdtSocket`] counted.
+/// What an `RdtSocket` counted.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct SocketCounters {
     /// Datagrams received.
@@ -285,7 +296,7 @@ pub struct SocketCounters {
     pub connection_refused: u64,
     /// Other receive and send errors.
     pub socket_errors: u64,
-    /// The most datagrams one [`RdtSocket::drain`] read.
+    /// The most datagrams one `RdtSocket::drain` read.
     pub max_drain_batch: usize,
 }
 
@@ -391,7 +402,6 @@ impl RdtSocket {
         }
     }
 }
-
 
 /// The receive buffer of one datagram, bytes (more than any RDT datagram).
 const RECV_BUF_BYTES: usize = 65_536;
