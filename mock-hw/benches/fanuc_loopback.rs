@@ -6,9 +6,9 @@
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
+use adapters::fanuc::client::FanucClient;
 use adapters::fanuc::envelope::Envelope;
 use adapters::fanuc::link::{Event, LinkConfig};
-use adapters::fanuc::client::FanucClient;
 use adapters::fanuc::wire::{
     Body, CartMove, CartState, Decoder, Frame, Heartbeat, Pose, RobotStatus, Termination,
 };

@@ -4,9 +4,9 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
+use adapters::fanuc::client::FanucClient;
 use adapters::fanuc::envelope::Envelope;
 use adapters::fanuc::link::{Event, Fault, LinkConfig};
-use adapters::fanuc::client::FanucClient;
 use adapters::fanuc::wire::{
     Body, CartMove, Decoder, Frame, Pose, RejectReason, ReplyCode, Termination,
 };

@@ -23,9 +23,9 @@
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::time::Duration;
 
+use adapters::fanuc::client::{FanucClient, Snapshot};
 use adapters::fanuc::envelope::Envelope;
 use adapters::fanuc::link::{Event, LinkConfig, MoveError};
-use adapters::fanuc::client::{FanucClient, Snapshot};
 use adapters::fanuc::transport::TransportError;
 use adapters::fanuc::wire::{CartState, Pose, Termination};
 use adapters::netft::link::LinkConfig as NetFtLinkConfig;
