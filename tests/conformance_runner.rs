@@ -34,10 +34,11 @@ async fn the_runners_connection_streams_the_sensor_and_reads_the_robot() {
         let netft = NetFtUnderTest::open().await;
         let robot = FanucUnderTest::open(RobotConfig::default()).await;
         let cell = cell_for(&netft, &robot);
-        let mut conn = tokio::time::timeout(Duration::from_secs(20), CellConnection::connect(&cell))
-            .await
-            .expect("connect within 20 s")
-            .unwrap_or_else(|e| panic!("connect through the runner's path: {e}"));
+        let mut conn =
+            tokio::time::timeout(Duration::from_secs(20), CellConnection::connect(&cell))
+                .await
+                .expect("connect within 20 s")
+                .unwrap_or_else(|e| panic!("connect through the runner's path: {e}"));
         let report = tokio::time::timeout(
             Duration::from_secs(20),
             conn.probe(&mut NullSink, Duration::from_secs(3)),

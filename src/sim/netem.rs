@@ -516,7 +516,10 @@ mod tests {
         assert_eq!(got.iter().filter(|(_, p)| p.is_empty()).count(), 1);
         let last_byte_at = got[got.len() - 2].0;
         assert!(end_at >= last_byte_at, "{end_at:?} before {last_byte_at:?}");
-        assert!(end_at >= ms(52), "one fixed delay after the close at least: {end_at:?}");
+        assert!(
+            end_at >= ms(52),
+            "one fixed delay after the close at least: {end_at:?}"
+        );
     }
 
     #[test]
