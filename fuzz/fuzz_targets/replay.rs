@@ -1,6 +1,6 @@
 //! The committed replay fixture (a real-time static trial against `palpate mock`) with its recorded
 //! device traffic corrupted: sensor datagrams and robot chunks get bytes flipped, are dropped,
-//! duplicated or truncated, and the run is cut short. The session, the glue and both links run on
+//! duplicated or truncated, and the run is cut short. The session, the Fanuc bridge and both links run on
 //! that traffic from the recorded starting state. Nothing panics, and every CART_MOVE the Fanuc link
 //! sends stays inside the recorded safety monitor's box and above its floor.
 #![no_main]

@@ -246,7 +246,7 @@ pub enum Command {
         method: crate::analysis::fitar::FitMethod,
     },
     /// Runs a recorded real-time trial again offline (the recorded sensor and robot traffic into
-    /// the same session, glue and links) and checks its commands match the recording, byte for
+    /// the same session, Fanuc bridge and links) and checks its commands match the recording, byte for
     /// byte; exit 7 if they differ.
     Replay {
         /// A trial's MCAP file from `palpate run`, `demo` or `experiment --config`.

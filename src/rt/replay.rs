@@ -16,7 +16,7 @@
 //! `/raw/fanuc/tx` and `/raw/netft/tx`, message by message. Because the host is pure, a match is
 //! exact: the same moves, to the bit, in the same order, and the same heartbeats and RDT requests.
 //! A capture from a real cell becomes a regression test this way: a change to the controller, the
-//! glue or a codec that alters one byte the cell would have been sent shows up as the first
+//! bridge or a codec that alters one byte the cell would have been sent shows up as the first
 //! mismatch.
 //!
 //! The virtual-time world traces the same way when `record_raw` is set, so a simulated run's

@@ -835,7 +835,7 @@ impl World {
             self.sensor_down_next = self.sensor_down.next_deadline();
         }
 
-        // The PC side carries everything that arrived, and its own deadlines, through the glue.
+        // The PC side carries everything that arrived, and its own deadlines, through the bridge.
         self.host.service(now, sink);
 
         // PC → box requests leave (the link's start and timeouts queue them).

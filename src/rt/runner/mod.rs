@@ -2,7 +2,7 @@
 //! serial line. It does only the IO: bytes read go to [`Host::handle_robot_bytes`] /
 //! [`Host::handle_sensor_datagram`], [`Host::service`] runs after every wake, what the host transmits
 //! is written, and the loop sleeps until [`Host::poll_timeout`]. Everything else — tare, frames,
-//! safety monitor, the controller, the glue, both links — is the host, the same code the
+//! safety monitor, the controller, the Fanuc bridge, both links — is the host, the same code the
 //! virtual-time world and the replay run.
 //!
 //! Every item goes to a [`TraceSink`] (the recorder, the figure collector); the host traces raw
