@@ -149,7 +149,8 @@ struct Trial {
     /// The Fanuc link's latch last reported as a fault.
     reported_latch: Option<FanucFault>,
     /// When the host gives up on a session that has not ended: [`TRIAL_BACKSTOP_S`] past
-    /// `max_trial_s` from the start, brought forward to [`INTERRUPT_RETRACT_S`] after an interrupt.
+    /// `max_trial_s` from the start, brought forward to [`INTERRUPT_RETRACT_S`] after an interrupt;
+    /// `Duration::MAX` once the session ended or the host gave up.
     give_up_at: Duration,
     /// Why the give-up deadline is what it is.
     give_up: GiveUp,
@@ -392,9 +393,12 @@ impl Host {
                 trial.log.fault(INTERRUPT_REASON.into());
                 let retract = Duration::from_secs_f64(INTERRUPT_RETRACT_S);
                 let at = now.saturating_add(retract);
-                if at < trial.give_up_at {
+                if at < trial.give_up_at && trial.log.outcome.is_none() {
                     trial.give_up_at = at;
                     trial.give_up = GiveUp::RetractTimeout;
+                    // Keeps the cached deadline no later than the give-up time (`service` relies
+                    // on it).
+                    self.deadline = self.deadline.min(at);
                 }
             }
         }
@@ -466,10 +470,9 @@ impl Host {
             {
                 next = t;
             }
-            if let Some(t) = trial.give_up_deadline()
-                && t < next
-            {
-                next = t;
+            // `Duration::MAX` once the session ended or the host gave up.
+            if trial.give_up_at < next {
+                next = trial.give_up_at;
             }
         }
         next
@@ -510,8 +513,11 @@ impl Host {
             self.netft_touched = true;
         }
         let rounds_max = self.service_rounds_max();
-        if let Some(trial) = self.trial.as_mut()
-            && trial.give_up_deadline().is_some_and(|t| now >= t)
+        // The give-up time is in the cached deadline, so before it nothing more is looked at
+        // (this runs after every sample).
+        if now >= self.deadline
+            && let Some(trial) = self.trial.as_mut()
+            && now >= trial.give_up_at
         {
             let why = trial.give_up;
             trial.give_up(now, why, &mut self.fanuc);
@@ -588,9 +594,9 @@ impl Host {
 
 impl Trial {
     /// When the host gives up on this trial, while its session runs and it has not given up.
-    #[inline]
+    #[cfg(test)]
     fn give_up_deadline(&self) -> Option<Duration> {
-        (self.gave_up.is_none() && self.log.outcome.is_none()).then_some(self.give_up_at)
+        (self.give_up_at != Duration::MAX).then_some(self.give_up_at)
     }
 
     /// Latches a stop on the Fanuc link and logs why the host gives up.
@@ -598,6 +604,7 @@ impl Trial {
         tracing::warn!(%why, "giving up on the trial: latching a stop");
         fanuc.stop(now);
         self.gave_up = Some(why);
+        self.give_up_at = Duration::MAX;
         self.log.fault(why.to_string());
     }
 
@@ -724,6 +731,8 @@ impl Trial {
                 SessionOutput::Finished(outcome) => {
                     sink.record(now, TraceItem::Finished(&outcome));
                     self.log.outcome = Some(outcome);
+                    // The session ended: nothing to give up on any more.
+                    self.give_up_at = Duration::MAX;
                 }
             }
         }

@@ -290,6 +290,10 @@ pub struct SafetyMonitor {
     /// The staleness limits as durations (plus the 1 µs margin of [`SafetyMonitor::poll_timeout`]),
     /// computed once: sensor, robot, iteration.
     after: [Duration; 3],
+    /// The robot's and (while moving) the iteration's part of [`SafetyMonitor::poll_timeout`],
+    /// while armed: refreshed when they change, so that a force sample, which moves only the
+    /// sensor's part, costs one sum and one comparison.
+    others_deadline: Option<Duration>,
 }
 
 /// `limit_ms` as a duration past which a gap is a violation (1 µs past the limit).
@@ -324,7 +328,27 @@ impl SafetyMonitor {
             moving: false,
             latched: None,
             max_depth_mm: 0.0,
+            others_deadline: None,
         })
+    }
+
+    /// The staleness deadline of a watch whose last event was at `last` (never before arming).
+    #[inline]
+    fn after(armed_at: Duration, last: Option<Duration>, limit: Duration) -> Duration {
+        last.unwrap_or(armed_at).max(armed_at) + limit
+    }
+
+    /// Recomputes `others_deadline` (after any change to the arming, the robot's or the
+    /// iteration's time, or the overrun watch).
+    fn refresh_others(&mut self) {
+        self.others_deadline = self.armed_at.map(|armed_at| {
+            let robot = Self::after(armed_at, self.last_robot_at, self.after[1]);
+            if self.moving {
+                robot.min(Self::after(armed_at, self.last_iteration_at, self.after[2]))
+            } else {
+                robot
+            }
+        });
     }
 
     /// The limits in force.
@@ -335,23 +359,27 @@ impl SafetyMonitor {
     /// Starts watching staleness from `now` (call when a trial starts moving the robot).
     pub fn arm(&mut self, now: Duration) {
         self.armed_at = Some(now);
+        self.refresh_others();
     }
 
     /// An autonomous iteration ended at `now`: from the first one on, the overrun watch runs.
     pub fn observe_iteration(&mut self, now: Duration) {
         self.last_iteration_at = Some(now);
         self.moving = self.armed_at.is_some() && self.latched.is_none();
+        self.refresh_others();
     }
 
     /// The autonomous loop ended (the trial is ending): stop the overrun watch, keep the rest.
     pub fn end_iterations(&mut self) {
         self.moving = false;
+        self.refresh_others();
     }
 
     /// Stops the staleness and overrun watch (a trial finished normally).
     pub fn disarm(&mut self) {
         self.armed_at = None;
         self.moving = false;
+        self.refresh_others();
     }
 
     /// Clears a latched fault; the monitor is disarmed afterwards.
@@ -380,6 +408,7 @@ impl SafetyMonitor {
             self.latched = Some(violation.clone());
         }
         self.moving = false;
+        self.refresh_others();
         violation
     }
 
@@ -429,6 +458,7 @@ impl SafetyMonitor {
     /// A robot state (tool position in the user frame, millimetres) at `now`.
     pub fn observe_robot(&mut self, now: Duration, position_mm: [f64; 3]) -> Option<Violation> {
         self.last_robot_at = Some(now);
+        self.refresh_others();
         if position_mm.iter().all(|v| v.is_finite()) {
             self.position_mm = Some(position_mm);
             if let Some(surface) = self.surface_z_mm {
@@ -559,13 +589,31 @@ impl SafetyMonitor {
         if self.latched.is_some() {
             return None;
         }
+        let sensor = Self::after(armed_at, self.last_force_at, self.after[0]);
+        let next = self.others_deadline.map_or(sensor, |o| sensor.min(o));
+        debug_assert_eq!(
+            Some(next),
+            self.poll_timeout_uncached(),
+            "stale others_deadline"
+        );
+        Some(next)
+    }
+
+    /// [`SafetyMonitor::poll_timeout`] from the times themselves (the cache's check in debug
+    /// builds).
+    fn poll_timeout_uncached(&self) -> Option<Duration> {
+        let armed_at = self.armed_at?;
+        if self.latched.is_some() {
+            return None;
+        }
         let [sensor, robot, iteration] = self.after;
-        let after = |last: Option<Duration>, limit: Duration| {
-            last.unwrap_or(armed_at).max(armed_at) + limit
-        };
-        let mut next = after(self.last_force_at, sensor).min(after(self.last_robot_at, robot));
+        let mut next = Self::after(armed_at, self.last_force_at, sensor).min(Self::after(
+            armed_at,
+            self.last_robot_at,
+            robot,
+        ));
         if self.moving {
-            next = next.min(after(self.last_iteration_at, iteration));
+            next = next.min(Self::after(armed_at, self.last_iteration_at, iteration));
         }
         Some(next)
     }

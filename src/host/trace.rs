@@ -51,6 +51,12 @@ pub enum TraceItem<'a> {
 pub trait TraceSink {
     /// One item at time `t` (the run's clock).
     fn record(&mut self, t: Duration, item: TraceItem<'_>);
+
+    /// Whether [`TraceSink::record`] keeps anything. A sink that wraps one that does not
+    /// ([`NullSink`]) may skip the call: the world's trace hash does, once per sample.
+    fn keeps_items(&self) -> bool {
+        true
+    }
 }
 
 /// A sink that keeps nothing.
@@ -59,6 +65,10 @@ pub struct NullSink;
 
 impl TraceSink for NullSink {
     fn record(&mut self, _t: Duration, _item: TraceItem<'_>) {}
+
+    fn keeps_items(&self) -> bool {
+        false
+    }
 }
 
 /// Forwards every item to two sinks.

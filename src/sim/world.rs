@@ -312,6 +312,8 @@ pub struct WorldReport {
 /// A sink that hashes every item and forwards it.
 struct Hashing<'a> {
     inner: &'a mut dyn TraceSink,
+    /// `inner` keeps items (else its calls are skipped).
+    forward: bool,
     hash: TraceHash,
     items: u64,
 }
@@ -319,7 +321,11 @@ struct Hashing<'a> {
 impl TraceSink for Hashing<'_> {
     fn record(&mut self, t: Duration, item: TraceItem<'_>) {
         self.items += 1;
-        let t_ns = u64::try_from(t.as_nanos()).unwrap_or(u64::MAX);
+        // As `t.as_nanos()` (saturating), without the 128-bit product.
+        let t_ns = t
+            .as_secs()
+            .saturating_mul(1_000_000_000)
+            .saturating_add(u64::from(t.subsec_nanos()));
         match item {
             // The hot items are hashed field by field: a 1 kHz run stays fast.
             TraceItem::Force {
@@ -340,7 +346,9 @@ impl TraceSink for Hashing<'_> {
                     // A sample the tare took has no normal force: NaN's bits stand for it.
                     normal_force_n.unwrap_or(f64::NAN).to_bits(),
                 ]);
-                self.inner.record(t, item);
+                if self.forward {
+                    self.inner.record(t, item);
+                }
                 return;
             }
             _ => self.hash.word(t_ns),
@@ -375,7 +383,9 @@ impl TraceSink for Hashing<'_> {
                 }
             }
         }
-        self.inner.record(t, item);
+        if self.forward {
+            self.inner.record(t, item);
+        }
     }
 }
 
@@ -688,6 +698,7 @@ impl World {
     /// Runs the trial to its end (or to `max_sim_s`), reporting every item to `sink`.
     pub fn run(&mut self, sink: &mut dyn TraceSink) -> WorldReport {
         let mut sink = Hashing {
+            forward: sink.keeps_items(),
             inner: sink,
             hash: TraceHash::new(),
             items: 0,
