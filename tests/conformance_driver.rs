@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use adapters::fanuc::driver::{FanucDriver, RobotAddress};
 use adapters::fanuc::link::{Event as FanucEvent, Fault, Link as FanucLink, MoveError};
-use adapters::fanuc::wire::{CartState, Termination};
+use adapters::fanuc::wire::{CartState, Pose, Termination};
 use adapters::netft::driver::{NetftDriver, Wake};
 use adapters::netft::link::{Event as NetftEvent, Link as NetftLink, Order};
 use conformance::{
@@ -176,6 +176,24 @@ async fn robot_state(
     }
 }
 
+/// Sends a FINE move at the stop test's speed through the link's envelope, turning the driver
+/// while the STATUS is a few ms too old for it (bounded by [`WAIT`]).
+async fn send_move(driver: &mut FanucDriver, link: &mut FanucLink, target: Pose) -> i32 {
+    let until = driver.now() + WAIT;
+    loop {
+        match link.send_move(driver.now(), target, STOP_SPEED_MM_S, Termination::Fine) {
+            Ok(seq) => return seq,
+            Err(MoveError::StatusStale { .. }) if driver.now() < until => {
+                let soon = driver.now() + Duration::from_millis(20);
+                driver
+                    .wait(link, Some(soon), std::future::pending::<()>())
+                    .await;
+            }
+            Err(e) => panic!("move to {target:?}: {e}"),
+        }
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_robot_driver_arms_moves_and_stops() {
     bounded("fanuc driver", async {
@@ -204,18 +222,7 @@ async fn the_robot_driver_arms_moves_and_stops() {
         // A small move up, sent through the link's envelope; retry while the STATUS is a few ms
         // too old for it.
         let target = offset(&start, 0.0, 0.0, STOP_MOVE_MM);
-        let seq = loop {
-            match link.send_move(driver.now(), target, STOP_SPEED_MM_S, Termination::Fine) {
-                Ok(seq) => break seq,
-                Err(MoveError::StatusStale { .. }) => {
-                    let soon = driver.now() + Duration::from_millis(20);
-                    driver
-                        .wait(&mut link, Some(soon), std::future::pending::<()>())
-                        .await;
-                }
-                Err(e) => panic!("move to {target:?}: {e}"),
-            }
-        };
+        let seq = send_move(&mut driver, &mut link, target).await;
         let moving = robot_state(&mut driver, &mut link, |st| {
             st.in_motion && f64::from(st.pose.z_mm - start.z_mm) >= 0.1
         })
@@ -252,18 +259,7 @@ async fn the_robot_driver_arms_moves_and_stops() {
             matches!(e, FanucEvent::Armed)
         })
         .await;
-        let back = loop {
-            match link.send_move(driver.now(), start, STOP_SPEED_MM_S, Termination::Fine) {
-                Ok(seq) => break seq,
-                Err(MoveError::StatusStale { .. }) => {
-                    let soon = driver.now() + Duration::from_millis(20);
-                    driver
-                        .wait(&mut link, Some(soon), std::future::pending::<()>())
-                        .await;
-                }
-                Err(e) => panic!("move back to {start:?}: {e}"),
-            }
-        };
+        let back = send_move(&mut driver, &mut link, start).await;
         robot_until(
             &mut driver,
             &mut link,

@@ -1,4 +1,6 @@
-//! What the tokio drivers share: sleeping until an optional deadline.
+//! What the tokio drivers share: the earlier of two optional deadlines, and sleeping until one.
+
+use std::time::Duration;
 
 use tokio::time::Instant;
 
@@ -8,5 +10,13 @@ pub async fn sleep_until(deadline: Option<Instant>) {
     match deadline {
         Some(at) => tokio::time::sleep_until(at).await,
         None => std::future::pending().await,
+    }
+}
+
+/// The earlier of two optional deadlines (`None` when neither is set).
+pub(crate) fn earliest(a: Option<Duration>, b: Option<Duration>) -> Option<Duration> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
     }
 }

@@ -56,7 +56,7 @@ use tokio::time::Instant;
 
 use super::link::{Link, Port};
 use super::transport::{RobotIo, RobotRead, TransportError};
-use crate::runtime::sleep_until;
+use crate::runtime::{earliest, sleep_until};
 
 /// What a [`FanucDriver`] drives: the simple_message state machine, or anything that holds one.
 pub trait RobotPeer {
@@ -250,10 +250,7 @@ impl FanucDriver {
         F: Future,
     {
         self.flush(peer).await;
-        let at = match (peer.poll_timeout(), until) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        };
+        let at = earliest(peer.poll_timeout(), until);
         let epoch = self.epoch;
         let wake = tokio::select! {
             biased;

@@ -56,7 +56,7 @@ use super::transport::{
     RdtSocket, SocketCounters, TransportConfig, TransportError, discover_config,
 };
 use super::wire::{ForceUnit, RDT_REQUEST_LEN, TorqueUnit};
-use crate::runtime::sleep_until;
+use crate::runtime::{earliest, sleep_until};
 
 /// What a [`NetftDriver`] drives: the RDT state machine, or anything that holds one.
 pub trait RdtPeer {
@@ -247,10 +247,7 @@ impl NetftDriver {
         F: Future,
     {
         self.flush(peer).await;
-        let at = match (peer.poll_timeout(), until) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        };
+        let at = earliest(peer.poll_timeout(), until);
         let epoch = self.epoch;
         let wake = tokio::select! {
             biased;
